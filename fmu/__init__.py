@@ -1,0 +1,1 @@
+"""FMI co-simulation packaging of the solid solver. Not implemented yet."""

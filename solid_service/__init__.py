@@ -1,0 +1,1 @@
+"""Total-Lagrangian SPH elastic solid (plane strain), sub-cycled, with an API ready for partitioned coupling."""
