@@ -1,0 +1,117 @@
+"""Cell-linked-list neighbour search in 2-D, O(N), returning compressed (CSR) neighbour lists.
+
+The lists are used by every operator: pair k of query particle a is (a, neighbours[k]) for
+offsets[a] <= k < offsets[a + 1]. Query and source sets may differ (fluid-wall, fluid-structure pairs).
+"""
+import math
+
+import numba as nb
+import numpy as np
+
+# A dense cell grid is the fastest structure for a compact 2-D particle cloud; a cloud spread far beyond its
+# particle count (a stray particle kilometres away) would make it huge, so refuse instead of allocating.
+MAX_CELLS_PER_SOURCE = 64
+MAX_CELLS_FLOOR = 1 << 20
+
+
+@nb.njit(cache=True)
+def _bin_sources(src, radius, x0, y0, nx, ny):
+    """Counting sort of source particles into cells. Returns (cell_start, order)."""
+    n = src.shape[0]
+    ncell = nx * ny
+    cell_of = np.empty(n, dtype=np.int64)
+    count = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(n):
+        cx = min(max(int((src[i, 0] - x0) / radius), 0), nx - 1)
+        cy = min(max(int((src[i, 1] - y0) / radius), 0), ny - 1)
+        c = cy * nx + cx
+        cell_of[i] = c
+        count[c + 1] += 1
+    for c in range(ncell):
+        count[c + 1] += count[c]
+    fill = count[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return count, order
+
+
+@nb.njit(cache=True, parallel=True)
+def _search(query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self):
+    nq = query.shape[0]
+    r2 = radius * radius
+    counts = np.zeros(nq + 1, dtype=np.int64)
+    for a in nb.prange(nq):
+        qx = query[a, 0]
+        qy = query[a, 1]
+        cx = int(math.floor((qx - x0) / radius))
+        cy = int(math.floor((qy - y0) / radius))
+        m = 0
+        for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                c = jy * nx + jx
+                for s in range(cell_start[c], cell_start[c + 1]):
+                    b = order[s]
+                    if exclude_self and b == a:
+                        continue
+                    dx = qx - src[b, 0]
+                    dy = qy - src[b, 1]
+                    if dx * dx + dy * dy < r2:
+                        m += 1
+        counts[a + 1] = m
+    for a in range(nq):
+        counts[a + 1] += counts[a]
+    nbrs = np.empty(counts[nq], dtype=np.int64)
+    for a in nb.prange(nq):
+        qx = query[a, 0]
+        qy = query[a, 1]
+        cx = int(math.floor((qx - x0) / radius))
+        cy = int(math.floor((qy - y0) / radius))
+        k = counts[a]
+        for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                c = jy * nx + jx
+                for s in range(cell_start[c], cell_start[c + 1]):
+                    b = order[s]
+                    if exclude_self and b == a:
+                        continue
+                    dx = qx - src[b, 0]
+                    dy = qy - src[b, 1]
+                    if dx * dx + dy * dy < r2:
+                        nbrs[k] = b
+                        k += 1
+    return counts, nbrs
+
+
+def neighbour_lists(query: np.ndarray, radius: float, source: np.ndarray | None = None):
+    """All source particles strictly within `radius` of each query particle.
+
+    With `source` omitted the query set is searched against itself and a particle is not its own neighbour.
+    Returns (offsets, neighbours) as int64 arrays. Neighbour order within a list is by cell, then by index.
+    """
+    query = np.ascontiguousarray(query, dtype=np.float64)
+    same = source is None
+    src = query if same else np.ascontiguousarray(source, dtype=np.float64)
+    if not radius > 0.0:
+        raise ValueError(f"neighbour search radius must be positive, got {radius}")
+    if src.shape[0] == 0 or query.shape[0] == 0:
+        return np.zeros(query.shape[0] + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if not (np.isfinite(src).all() and np.isfinite(query).all()):
+        raise ValueError("neighbour search given non-finite particle positions")
+    x0, y0 = src.min(axis=0) - 1e-9 * radius
+    x1, y1 = src.max(axis=0)
+    nx = int((x1 - x0) / radius) + 1
+    ny = int((y1 - y0) / radius) + 1
+    if nx * ny > max(MAX_CELLS_PER_SOURCE * src.shape[0], MAX_CELLS_FLOOR):
+        raise ValueError(
+            f"particles spread over {x1 - x0:.3g} m x {y1 - y0:.3g} m, {nx * ny} search cells for "
+            f"{src.shape[0]} particles: a particle has left the domain")
+    cell_start, order = _bin_sources(src, radius, x0, y0, nx, ny)
+    return _search(query, src, radius, x0, y0, nx, ny, cell_start, order, same)
+
+
+def pair_index(offsets: np.ndarray) -> np.ndarray:
+    """The first particle of every pair of a CSR list (expands offsets)."""
+    return np.repeat(np.arange(offsets.shape[0] - 1, dtype=np.int64), np.diff(offsets))
