@@ -57,3 +57,88 @@ def correction_matrices(pos_a, pos_b, vol_b, offsets, neighbours, gradw):
         out[a, 1, 1] = i11
         ok[a] = good
     return out, ok
+
+
+@nb.njit(cache=True, parallel=True)
+def first_order_gradient_weights(pos, vol, offsets, neighbours, gradw, L):
+    """Per-pair gradient weights G_ab = V_b L_a gradW_ab, so that grad f_a = sum_b (f_b - f_a) G_ab (Eq. 13-14)."""
+    n = offsets.shape[0] - 1
+    G = np.empty((neighbours.shape[0], 2))
+    for a in nb.prange(n):
+        for k in range(offsets[a], offsets[a + 1]):
+            b = neighbours[k]
+            G[k, 0] = vol[b] * (L[a, 0, 0] * gradw[k, 0] + L[a, 0, 1] * gradw[k, 1])
+            G[k, 1] = vol[b] * (L[a, 1, 0] * gradw[k, 0] + L[a, 1, 1] * gradw[k, 1])
+    return G
+
+
+@nb.njit(cache=True, parallel=True)
+def second_order_gradient_weights(pos, vol, offsets, neighbours, wab, h, fallback):
+    """Per-pair gradient weights exact for quadratic fields: weighted least squares of the Taylor expansion
+    f_b - f_a = grad f . d + 1/2 d^T H d over the kernel support (weights V_b W_ab, d = r_b - r_a).
+
+    The first-order correction reproduces linear fields only; next to a free surface its stencil is one-sided
+    and the gradient of a quadratic field (bending) is then evaluated at the stencil's centroid, about one
+    spacing inside the surface, which makes coarse plates far too flexible. Fitting the curvature terms
+    removes that bias. Where the 5x5 moment matrix is ill-conditioned (too few neighbours) the first-order
+    weights `fallback` are kept. Returns (G (npairs, 2), second_order (n,) bool)."""
+    n = offsets.shape[0] - 1
+    G = fallback.copy()
+    ok = np.zeros(n, dtype=np.bool_)
+    for a in nb.prange(n):
+        M = np.zeros((5, 5))
+        p = np.empty(5)
+        for k in range(offsets[a], offsets[a + 1]):
+            b = neighbours[k]
+            dx = (pos[b, 0] - pos[a, 0]) / h
+            dy = (pos[b, 1] - pos[a, 1]) / h
+            p[0] = dx
+            p[1] = dy
+            p[2] = 0.5 * dx * dx
+            p[3] = dx * dy
+            p[4] = 0.5 * dy * dy
+            wk = vol[b] * wab[k]
+            for i in range(5):
+                for j in range(5):
+                    M[i, j] += wk * p[i] * p[j]
+        scale = 0.0
+        for i in range(5):
+            scale = max(scale, M[i, i])
+        if scale <= 0.0:
+            continue
+        ev = np.linalg.eigvalsh(M)
+        if ev[0] < 1e-4 * ev[4]:
+            continue
+        Minv = np.linalg.inv(M)
+        for k in range(offsets[a], offsets[a + 1]):
+            b = neighbours[k]
+            dx = (pos[b, 0] - pos[a, 0]) / h
+            dy = (pos[b, 1] - pos[a, 1]) / h
+            p[0] = dx
+            p[1] = dy
+            p[2] = 0.5 * dx * dx
+            p[3] = dx * dy
+            p[4] = 0.5 * dy * dy
+            wk = vol[b] * wab[k] / h
+            gx = 0.0
+            gy = 0.0
+            for j in range(5):
+                gx += Minv[0, j] * p[j]
+                gy += Minv[1, j] * p[j]
+            G[k, 0] = wk * gx
+            G[k, 1] = wk * gy
+        ok[a] = True
+    return G, ok
+
+
+def reverse_pairs(offsets, neighbours):
+    """rev[k] is the index of pair (b, a) for pair k = (a, b) of a symmetric neighbour list."""
+    first = np.repeat(np.arange(offsets.shape[0] - 1, dtype=np.int64), np.diff(offsets))
+    n = offsets.shape[0] - 1
+    key = first * n + neighbours
+    rkey = neighbours * n + first
+    order = np.argsort(key)
+    pos = np.searchsorted(key[order], rkey)
+    if pos.max(initial=0) >= len(key) or not np.array_equal(key[order][pos], rkey):
+        raise ValueError("neighbour list is not symmetric")
+    return order[pos]

@@ -1,0 +1,93 @@
+"""Assemble a solid from the [solid] section of a case: particles from geometry blocks, clamped sets,
+initial velocity, and the model parameters. Problems are reported as CaseError naming the key."""
+import math
+
+import numpy as np
+
+from sphcore.case import CaseError
+from sphcore.case.schema import Case, InitialVelocity
+from sphcore.geometry import GeometryError, find_overlaps, inside_box, lattice_block
+
+from .solver import SolidModel, SolidParticles, SolidSolver
+
+# a point on the boundary of a block counts as inside it; tolerance relative to dx
+_EDGE_TOLERANCE = 1e-9
+
+
+def cantilever_mode(x, length, kl):
+    """First clamped-free bending mode shape f(x) (Gray et al. 2001), x from the root."""
+    k = kl / length
+    a = math.cos(kl) + math.cosh(kl)
+    b = math.sin(kl) - math.sinh(kl)
+    return a * (np.cosh(k * x) - np.cos(k * x)) + b * (np.sinh(k * x) - np.sin(k * x))
+
+
+def initial_velocity(iv: InitialVelocity, X: np.ndarray, bulk_speed: float) -> np.ndarray:
+    v = np.zeros_like(X)
+    if iv.kind == "uniform":
+        v[:] = iv.value
+    else:
+        s = np.clip(X[:, 0] - iv.root_x, 0.0, None)
+        v[:, 1] = iv.vf * bulk_speed * cantilever_mode(s, iv.length, iv.kl) / cantilever_mode(iv.length, iv.length,
+                                                                                               iv.kl)
+    return v
+
+
+def build_particles(case: Case, source: str) -> tuple[SolidParticles, dict[str, np.ndarray]]:
+    """Particles of the solid and its named sets (blocks and [solid.sets]) as index arrays."""
+    solid, dx = case.solid, case.numerics.dx
+    parts, labels = [], []
+    for i, blk in enumerate(solid.blocks):
+        try:
+            pts = lattice_block(blk.min, blk.max, dx, f"solid.blocks.{i} ('{blk.name}')")
+        except GeometryError as e:
+            raise CaseError(f"{source}: {e}") from None
+        parts.append(pts)
+        labels.append(np.full(len(pts), i))
+    names = [b.name for b in solid.blocks]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise CaseError(f"{source}: solid.blocks: block name '{sorted(dup)[0]}' used twice")
+    X = np.concatenate(parts)
+    block = np.concatenate(labels)
+    overlap = find_overlaps(X, dx)
+    if overlap.size:
+        blocks = sorted({names[block[j]] for j in overlap})
+        raise CaseError(f"{source}: solid.blocks: blocks {', '.join(repr(b) for b in blocks)} overlap "
+                        f"(near x = {X[overlap[0], 0]:.6g}, y = {X[overlap[0], 1]:.6g} m)")
+    sets = {b.name: np.nonzero(block == i)[0] for i, b in enumerate(solid.blocks)}
+    for name, box in solid.sets.items():
+        if name in sets:
+            raise CaseError(f"{source}: solid.sets.{name}: name already used by a block")
+        idx = np.nonzero(inside_box(X, box.min, box.max, _EDGE_TOLERANCE * dx))[0]
+        if idx.size == 0:
+            raise CaseError(f"{source}: solid.sets.{name}: region {list(box.min)}..{list(box.max)} "
+                            "contains no solid particle")
+        sets[name] = idx
+    free = np.ones(len(X), dtype=bool)
+    for name in solid.clamped:
+        if name not in sets:
+            raise CaseError(f"{source}: solid.clamped: '{name}' is neither a block nor a set "
+                            f"(known: {', '.join(sets)})")
+        free[sets[name]] = False
+    lam, mu = solid.material.lame
+    bulk_speed = math.sqrt((lam + 2.0 * mu / 3.0) / solid.material.density)
+    v = np.zeros_like(X)
+    if solid.initial_velocity is not None:
+        v = initial_velocity(solid.initial_velocity, X, bulk_speed)
+        v[~free] = 0.0
+    particles = SolidParticles(X=X, x=X.copy(), v=v, vol=np.full(len(X), dx * dx), free=free, block=block)
+    return particles, sets
+
+
+def build_model(case: Case) -> SolidModel:
+    solid = case.solid
+    lam, mu = solid.material.lame
+    return SolidModel(density=solid.material.density, lam=lam, mu=mu, h=case.numerics.h_over_dx * case.numerics.dx,
+                      cfl=solid.cfl, damping=solid.damping, av_alpha=solid.artificial_viscosity.alpha,
+                      av_beta=solid.artificial_viscosity.beta, kernel_correction=solid.kernel_correction)
+
+
+def build_solver(case: Case, source: str) -> tuple[SolidSolver, dict[str, np.ndarray]]:
+    particles, sets = build_particles(case, source)
+    return SolidSolver(particles, build_model(case)), sets

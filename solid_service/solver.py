@@ -1,0 +1,189 @@
+"""The TL-SPH solid solver: owns the particle arrays, advances them by sub-cycling, and exposes what a coupler
+needs (external forces in, kinematics of any particle subset out, in-memory save/restore)."""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sphcore.correction import (correction_matrices, first_order_gradient_weights, reverse_pairs,
+                                second_order_gradient_weights)
+from sphcore.kernel import SUPPORT, pair_kernels
+from sphcore.neighbours import neighbour_lists
+
+from .integrate import run_steps
+from .tlsph import NON_POSITIVE_JACOBIAN, accelerations, deformation_and_stress
+
+
+@dataclass
+class SolidParticles:
+    """Structure of arrays for one elastic body. X is the reference configuration (never changes)."""
+    X: np.ndarray          # (n, 2) reference positions
+    x: np.ndarray          # (n, 2) current positions
+    v: np.ndarray          # (n, 2) velocities
+    vol: np.ndarray        # (n,) reference volumes
+    free: np.ndarray       # (n,) False for clamped particles (zero displacement)
+    block: np.ndarray      # (n,) index of the geometry block a particle came from
+
+    @property
+    def n(self) -> int:
+        return self.X.shape[0]
+
+
+@dataclass(frozen=True)
+class SolidModel:
+    density: float
+    lam: float             # plane-strain Lame constants
+    mu: float
+    h: float
+    cfl: float
+    damping: float         # Rayleigh mass-proportional xi [1/s]
+    av_alpha: float
+    av_beta: float
+    kernel_correction: str  # none | first_order (Eq. 13-14) | second_order
+
+    @property
+    def wave_speed(self) -> float:
+        """Dilatational (P-wave) speed: the fastest signal in the solid, so the one that bounds the time step."""
+        return math.sqrt((self.lam + 2.0 * self.mu) / self.density)
+
+    @property
+    def stable_dt(self) -> float:
+        return self.cfl * self.h / self.wave_speed  # Eq. 48 with U = c
+
+
+class SolidInstability(RuntimeError):
+    def __init__(self, reason: str, step: int, time: float, particle: int, position):
+        self.reason, self.step, self.time, self.particle = reason, step, time, particle
+        self.position = tuple(float(p) for p in position)
+        super().__init__(f"solid unstable at step {step}, t = {time:.6g} s: {reason} at particle {particle} "
+                         f"(reference position x = {self.position[0]:.6g}, y = {self.position[1]:.6g} m)")
+
+
+def reference_gradient_weights(X, vol, offsets, nbrs, h, correction):
+    """Per-pair reference-gradient weights G_ab and a per-particle flag telling where the requested correction
+    could be applied (elsewhere a lower order is used, see sphcore.correction)."""
+    wab, g = pair_kernels(X, offsets, nbrs, h)
+    n = X.shape[0]
+    if correction == "none":
+        return first_order_gradient_weights(X, vol, offsets, nbrs, g, np.broadcast_to(np.eye(2), (n, 2, 2)).copy()), \
+            np.zeros(n, dtype=bool)
+    L, ok = correction_matrices(X, X, vol, offsets, nbrs, g)
+    G1 = first_order_gradient_weights(X, vol, offsets, nbrs, g, L)
+    if correction == "first_order":
+        return G1, ok
+    return second_order_gradient_weights(X, vol, offsets, nbrs, wab, h, G1)
+
+
+class SolidSolver:
+    def __init__(self, particles: SolidParticles, model: SolidModel):
+        self.p = particles
+        self.model = model
+        n = particles.n
+        self.mass = model.density * particles.vol
+        self.offsets, self.nbrs = neighbour_lists(particles.X, SUPPORT * model.h)
+        self.rev = reverse_pairs(self.offsets, self.nbrs)
+        self.G, self.corrected = reference_gradient_weights(particles.X, particles.vol, self.offsets, self.nbrs,
+                                                            model.h, model.kernel_correction)
+        self.acc = np.zeros((n, 2))
+        self.f_ext = np.zeros((n, 2))
+        self.F = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
+        self.sigma = np.zeros((n, 2, 2))
+        self.P = np.zeros((n, 2, 2))
+        self.C = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
+        self._F_old = np.empty_like(self.F)
+        self._P_old = np.empty_like(self.P)
+        self._work = np.zeros(1)
+        self.t = 0.0
+        self.steps = 0
+        self._refresh_acceleration()
+        self._work[0] = self.strain_energy_estimate()  # start the work integral at the initial stored energy
+
+    # ---- state ---------------------------------------------------------------------------------------
+    def _refresh_acceleration(self):
+        m = self.model
+        bad = deformation_and_stress(self.p.x, self.offsets, self.nbrs, self.G, m.lam, m.mu, self.F, self.sigma,
+                                     self.P, self.C)
+        if bad >= 0:
+            self._raise(NON_POSITIVE_JACOBIAN, bad)
+        bad = accelerations(self.p.x, self.p.v, self.p.vol, m.density, self.offsets, self.nbrs, self.G, self.rev,
+                            self.P, self.C, m.av_alpha, m.av_beta, m.wave_speed, m.h, self.f_ext, self.acc)
+        if bad >= 0:
+            self._raise(2, bad)
+
+    def _raise(self, status, particle):
+        reason = {NON_POSITIVE_JACOBIAN: "det F <= 0 or non-finite deformation gradient"}.get(
+            status, "non-finite acceleration")
+        raise SolidInstability(reason, self.steps, self.t, int(particle), self.p.X[particle])
+
+    def set_external_force(self, indices, forces) -> None:
+        """Per-particle external force [N] (e.g. fluid loads), held until changed."""
+        forces = np.asarray(forces, dtype=np.float64)
+        if not np.isfinite(forces).all():
+            raise ValueError("external forces contain non-finite values")
+        self.f_ext[:] = 0.0
+        self.f_ext[np.asarray(indices)] = forces
+        self._refresh_acceleration()
+
+    def kinematics(self, indices=None):
+        """Positions and velocities (copies) of the given particles, or of all."""
+        sel = slice(None) if indices is None else np.asarray(indices)
+        return self.p.x[sel].copy(), self.p.v[sel].copy()
+
+    def save_state(self) -> dict:
+        return {"x": self.p.x.copy(), "v": self.p.v.copy(), "acc": self.acc.copy(), "f_ext": self.f_ext.copy(),
+                "F": self.F.copy(), "sigma": self.sigma.copy(), "P": self.P.copy(), "C": self.C.copy(),
+                "work": self._work.copy(), "t": self.t, "steps": self.steps}
+
+    def restore_state(self, state: dict) -> None:
+        for key in ("x", "v"):
+            getattr(self.p, key)[:] = state[key]
+        for key in ("acc", "f_ext", "F", "sigma", "P", "C"):
+            getattr(self, key)[:] = state[key]
+        self._work[:] = state["work"]
+        self.t = state["t"]
+        self.steps = state["steps"]
+
+    # ---- time stepping -------------------------------------------------------------------------------
+    def advance_to(self, t_target: float) -> int:
+        """Sub-cycle from the current time to t_target with equal steps no larger than the stable step."""
+        span = t_target - self.t
+        if span <= 0.0:
+            return 0
+        n = max(1, math.ceil(span / self.model.stable_dt * (1.0 - 1e-12)))
+        dt = span / n
+        m = self.model
+        done, status, bad = run_steps(
+            n, dt, self.p.x, self.p.v, self.acc, self.p.free, self.p.vol, m.density, self.offsets, self.nbrs,
+            self.G, self.rev, m.lam, m.mu, m.av_alpha, m.av_beta, m.wave_speed, m.h, m.damping, self.f_ext,
+            self.F, self.sigma, self.P, self.C, self._F_old, self._P_old, self._work)
+        self.steps += done
+        if status != 0:
+            self.t += (done + 1) * dt
+            self.steps += 1
+            self._raise(status, bad)
+        self.t = t_target
+        return n
+
+    # ---- diagnostics and output ----------------------------------------------------------------------
+    def kinetic_energy(self) -> float:
+        return 0.5 * float((self.mass[:, None] * self.p.v ** 2).sum())
+
+    def strain_energy(self) -> float:
+        """Stored energy as the accumulated stress work sum_a V_a int P : dF (per unit thickness, J/m)."""
+        return float(self._work[0])
+
+    def strain_energy_estimate(self) -> float:
+        """Saint Venant-Kirchhoff energy of the current strains; equals the stress work to O(strain^3)."""
+        m = self.model
+        C = np.einsum("nki,nkj->nij", self.F, self.F)
+        E = 0.5 * (C - np.eye(2))
+        tr = E[:, 0, 0] + E[:, 1, 1]
+        psi = 0.5 * m.lam * tr ** 2 + m.mu * np.einsum("nij,nij->n", E, E)
+        return float((self.p.vol * psi).sum())
+
+    def fields(self) -> dict:
+        """Per-particle output fields (copies)."""
+        return {"position": self.p.x.copy(), "velocity": self.p.v.copy(),
+                "displacement": self.p.x - self.p.X, "stress": self.sigma.copy(),
+                "jacobian": np.linalg.det(self.F), "clamped": (~self.p.free).astype(np.int8),
+                "corrected": self.corrected.astype(np.int8)}
