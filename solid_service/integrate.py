@@ -34,35 +34,20 @@ def _kick(v, acc, free, dt, xi):
                 v[i, d] += 0.5 * dt * (acc[i, d] - xi * v[i, d])
 
 
-@nb.njit(cache=True, parallel=True)
-def _work_increment(vol, P_old, P_new, F_old, F_new):
-    # trapezoidal stress work sum_a V_a (P_old + P_new)/2 : (F_new - F_old)
-    total = 0.0
-    for a in nb.prange(vol.shape[0]):
-        s = 0.0
-        for i in range(2):
-            for j in range(2):
-                s += (P_old[a, i, j] + P_new[a, i, j]) * (F_new[a, i, j] - F_old[a, i, j])
-        total += 0.5 * vol[a] * s
-    return total
-
-
 @nb.njit(cache=True)
-def run_steps(n_steps, dt, x, v, acc, free, vol, rho, offsets, nbrs, G, rev, lam, mu, alpha, beta, c, h, xi,
-              f_ext, F, sigma, P, C, F_old, P_old, work):
+def run_steps(n_steps, dt, x, v, acc, free, vol, rho, offsets, nbrs, G, Ga, Gb, lam, mu, alpha, beta, c, h, xi,
+              f_ext, F, sigma, P, C, work):
     """Advance n_steps steps of size dt in place. `work` is a length-1 array accumulating the stress work.
 
     Returns (steps_done, status, particle): status OK, NON_POSITIVE_JACOBIAN or NON_FINITE; on failure the
     arrays hold the state of the failed step so that it can be written out for diagnosis."""
     for s in range(n_steps):
-        F_old[:] = F
-        P_old[:] = P
         _kick_drift(x, v, acc, free, dt, xi)
-        bad = deformation_and_stress(x, offsets, nbrs, G, lam, mu, F, sigma, P, C)
+        bad, dw = deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C)
         if bad >= 0:
             return s, NON_POSITIVE_JACOBIAN, bad
-        work[0] += _work_increment(vol, P_old, P, F_old, F)
-        bad = accelerations(x, v, vol, rho, offsets, nbrs, G, rev, P, C, alpha, beta, c, h, f_ext, acc)
+        work[0] += dw
+        bad = accelerations(x, v, vol, rho, offsets, nbrs, Ga, Gb, P, C, alpha, beta, c, h, f_ext, acc)
         if bad >= 0:
             return s, NON_FINITE, bad
         _kick(v, acc, free, dt, xi)

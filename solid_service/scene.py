@@ -70,6 +70,7 @@ def build_particles(case: Case, source: str) -> tuple[SolidParticles, dict[str, 
             raise CaseError(f"{source}: solid.clamped: '{name}' is neither a block nor a set "
                             f"(known: {', '.join(sets)})")
         free[sets[name]] = False
+    check_probes(case, source)
     lam, mu = solid.material.lame
     bulk_speed = math.sqrt((lam + 2.0 * mu / 3.0) / solid.material.density)
     v = np.zeros_like(X)
@@ -78,6 +79,18 @@ def build_particles(case: Case, source: str) -> tuple[SolidParticles, dict[str, 
         v[~free] = 0.0
     particles = SolidParticles(X=X, x=X.copy(), v=v, vol=np.full(len(X), dx * dx), free=free, block=block)
     return particles, sets
+
+
+def check_probes(case: Case, source: str) -> None:
+    """A solid probe must lie in (or on the boundary of) one of the solid's blocks."""
+    tol = _EDGE_TOLERANCE * case.numerics.dx
+    for name, probe in case.probes.items():
+        if probe.body != "solid":
+            continue
+        pt = np.array([probe.position])
+        if not any(inside_box(pt, b.min, b.max, tol)[0] for b in case.solid.blocks):
+            raise CaseError(f"{source}: probes.{name}.position = {list(probe.position)}: outside the solid "
+                            f"(blocks: {', '.join(f'{b.name} {list(b.min)}..{list(b.max)}' for b in case.solid.blocks)})")
 
 
 def build_model(case: Case) -> SolidModel:

@@ -11,7 +11,7 @@ from sphcore.kernel import SUPPORT, pair_kernels
 from sphcore.neighbours import neighbour_lists
 
 from .integrate import run_steps
-from .tlsph import NON_POSITIVE_JACOBIAN, accelerations, deformation_and_stress
+from .tlsph import NON_POSITIVE_JACOBIAN, accelerations, deformation_and_stress, pair_weights
 
 
 @dataclass
@@ -84,14 +84,13 @@ class SolidSolver:
         self.rev = reverse_pairs(self.offsets, self.nbrs)
         self.G, self.corrected = reference_gradient_weights(particles.X, particles.vol, self.offsets, self.nbrs,
                                                             model.h, model.kernel_correction)
+        self.Ga, self.Gb = pair_weights(particles.vol, self.offsets, self.nbrs, self.G, self.rev)
         self.acc = np.zeros((n, 2))
         self.f_ext = np.zeros((n, 2))
         self.F = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
         self.sigma = np.zeros((n, 2, 2))
         self.P = np.zeros((n, 2, 2))
         self.C = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
-        self._F_old = np.empty_like(self.F)
-        self._P_old = np.empty_like(self.P)
         self._work = np.zeros(1)
         self.t = 0.0
         self.steps = 0
@@ -101,11 +100,11 @@ class SolidSolver:
     # ---- state ---------------------------------------------------------------------------------------
     def _refresh_acceleration(self):
         m = self.model
-        bad = deformation_and_stress(self.p.x, self.offsets, self.nbrs, self.G, m.lam, m.mu, self.F, self.sigma,
-                                     self.P, self.C)
+        bad, _ = deformation_and_stress(self.p.x, self.p.vol, self.offsets, self.nbrs, self.G, m.lam, m.mu,
+                                        self.F, self.sigma, self.P, self.C)
         if bad >= 0:
             self._raise(NON_POSITIVE_JACOBIAN, bad)
-        bad = accelerations(self.p.x, self.p.v, self.p.vol, m.density, self.offsets, self.nbrs, self.G, self.rev,
+        bad = accelerations(self.p.x, self.p.v, self.p.vol, m.density, self.offsets, self.nbrs, self.Ga, self.Gb,
                             self.P, self.C, m.av_alpha, m.av_beta, m.wave_speed, m.h, self.f_ext, self.acc)
         if bad >= 0:
             self._raise(2, bad)
@@ -154,8 +153,8 @@ class SolidSolver:
         m = self.model
         done, status, bad = run_steps(
             n, dt, self.p.x, self.p.v, self.acc, self.p.free, self.p.vol, m.density, self.offsets, self.nbrs,
-            self.G, self.rev, m.lam, m.mu, m.av_alpha, m.av_beta, m.wave_speed, m.h, m.damping, self.f_ext,
-            self.F, self.sigma, self.P, self.C, self._F_old, self._P_old, self._work)
+            self.G, self.Ga, self.Gb, m.lam, m.mu, m.av_alpha, m.av_beta, m.wave_speed, m.h, m.damping,
+            self.f_ext, self.F, self.sigma, self.P, self.C, self._work)
         self.steps += done
         if status != 0:
             self.t += (done + 1) * dt

@@ -22,16 +22,18 @@ NON_FINITE = 2
 
 
 @nb.njit(cache=True, parallel=True)
-def deformation_and_stress(x, offsets, nbrs, G, lam, mu, F, sigma, P, C):
+def deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C):
     """F_a = sum_b (x_b - x_a) (x) G_ab (Eq. 36), Green-Lagrange E = (F^T F - I)/2 (Eq. 39, equal to
     (H^T + H + H^T H)/2 with H = F - I), Euler-Almansi e = F^-T E F^-1 (Eq. 38), plane-strain Hooke
     sigma = lam tr(e) I + 2 mu e (Eq. 37), P = J sigma F^-T (Eq. 35). C = J F^-T (cofactor of F) is kept to
     push the artificial viscosity to the reference frame (Eq. 43).
 
-    Fills F, sigma, P, C in place. Returns the index of the first particle with det F <= 0 or a non-finite
-    F, or -1."""
+    Fills F, sigma, P, C in place. Returns (index of the first particle with det F <= 0 or a non-finite F, or
+    -1; the stress work of the update, sum_a V_a (P_old + P_new)/2 : (F_new - F_old), trapezoidal). The work
+    is taken here, while the old F and P are still in the arrays, to avoid copying them every step."""
     n = x.shape[0]
     bad = np.full(n, False)
+    work = 0.0
     for a in nb.prange(n):
         f00 = 0.0
         f01 = 0.0
@@ -45,6 +47,14 @@ def deformation_and_stress(x, offsets, nbrs, G, lam, mu, F, sigma, P, C):
             f01 += dx * G[k, 1]
             f10 += dy * G[k, 0]
             f11 += dy * G[k, 1]
+        d00 = f00 - F[a, 0, 0]
+        d01 = f01 - F[a, 0, 1]
+        d10 = f10 - F[a, 1, 0]
+        d11 = f11 - F[a, 1, 1]
+        po00 = P[a, 0, 0]
+        po01 = P[a, 0, 1]
+        po10 = P[a, 1, 0]
+        po11 = P[a, 1, 1]
         F[a, 0, 0] = f00
         F[a, 0, 1] = f01
         F[a, 1, 0] = f10
@@ -84,21 +94,27 @@ def deformation_and_stress(x, offsets, nbrs, G, lam, mu, F, sigma, P, C):
         C[a, 0, 1] = c01
         C[a, 1, 0] = c10
         C[a, 1, 1] = c11
-        P[a, 0, 0] = s00 * c00 + s01 * c10
-        P[a, 0, 1] = s00 * c01 + s01 * c11
-        P[a, 1, 0] = s01 * c00 + s11 * c10
-        P[a, 1, 1] = s01 * c01 + s11 * c11
+        p00 = s00 * c00 + s01 * c10
+        p01 = s00 * c01 + s01 * c11
+        p10 = s01 * c00 + s11 * c10
+        p11 = s01 * c01 + s11 * c11
+        P[a, 0, 0] = p00
+        P[a, 0, 1] = p01
+        P[a, 1, 0] = p10
+        P[a, 1, 1] = p11
+        work += 0.5 * vol[a] * ((po00 + p00) * d00 + (po01 + p01) * d01 + (po10 + p10) * d10 + (po11 + p11) * d11)
     for a in range(n):
         if bad[a]:
-            return a
-    return -1
+            return a, work
+    return -1, work
 
 
 @nb.njit(cache=True, parallel=True)
-def accelerations(x, v, vol, rho, offsets, nbrs, G, rev, P, C, alpha, beta, c, h, f_ext, acc):
-    """du_a/dt = 1/(rho V_a) sum_b [ (V_a P_a G_ab - V_b P_b G_ba)                       stress, Eq. 44
-                                    - rho Pi_ab / 2 (V_a C_a G_ab - V_b C_b G_ba) ]       viscosity, Eq. 41-43
-               + f_ext_a / (rho V_a).
+def accelerations(x, v, vol, rho, offsets, nbrs, Ga, Gb, P, C, alpha, beta, c, h, f_ext, acc):
+    """du_a/dt = 1/(rho V_a) sum_b [ (P_a Ga_ab - P_b Gb_ab)                              stress, Eq. 44
+                                    - rho Pi_ab / 2 (C_a Ga_ab - C_b Gb_ab) ]              viscosity, Eq. 41-43
+               + f_ext_a / (rho V_a),
+    with the pair weights Ga_ab = V_a G_ab and Gb_ab = V_b G_ba (see pair_weights).
     Pi_ab = -alpha c phi + beta phi^2 for approaching pairs (else 0), phi = h (v_ab . x_ab)/(|x_ab|^2 + 0.01 h^2)
     in the current configuration; C = J F^-T maps it to the reference frame.
     Returns the index of the first particle with a non-finite acceleration, or -1."""
@@ -109,17 +125,18 @@ def accelerations(x, v, vol, rho, offsets, nbrs, G, rev, P, C, alpha, beta, c, h
     for a in nb.prange(n):
         ax = 0.0
         ay = 0.0
-        va = vol[a]
+        pa00 = P[a, 0, 0]
+        pa01 = P[a, 0, 1]
+        pa10 = P[a, 1, 0]
+        pa11 = P[a, 1, 1]
         for k in range(offsets[a], offsets[a + 1]):
             b = nbrs[k]
-            r = rev[k]
-            vb = vol[b]
-            gax = va * G[k, 0]
-            gay = va * G[k, 1]
-            gbx = vb * G[r, 0]
-            gby = vb * G[r, 1]
-            ax += P[a, 0, 0] * gax + P[a, 0, 1] * gay - P[b, 0, 0] * gbx - P[b, 0, 1] * gby
-            ay += P[a, 1, 0] * gax + P[a, 1, 1] * gay - P[b, 1, 0] * gbx - P[b, 1, 1] * gby
+            gax = Ga[k, 0]
+            gay = Ga[k, 1]
+            gbx = Gb[k, 0]
+            gby = Gb[k, 1]
+            ax += pa00 * gax + pa01 * gay - P[b, 0, 0] * gbx - P[b, 0, 1] * gby
+            ay += pa10 * gax + pa11 * gay - P[b, 1, 0] * gbx - P[b, 1, 1] * gby
             if use_av:
                 rx = x[a, 0] - x[b, 0]
                 ry = x[a, 1] - x[b, 1]
@@ -129,7 +146,7 @@ def accelerations(x, v, vol, rho, offsets, nbrs, G, rev, P, C, alpha, beta, c, h
                     q = 0.5 * rho * (-alpha * c * phi + beta * phi * phi)
                     ax -= q * (C[a, 0, 0] * gax + C[a, 0, 1] * gay - C[b, 0, 0] * gbx - C[b, 0, 1] * gby)
                     ay -= q * (C[a, 1, 0] * gax + C[a, 1, 1] * gay - C[b, 1, 0] * gbx - C[b, 1, 1] * gby)
-        inv_m = 1.0 / (rho * va)
+        inv_m = 1.0 / (rho * vol[a])
         ax = (ax + f_ext[a, 0]) * inv_m
         ay = (ay + f_ext[a, 1]) * inv_m
         acc[a, 0] = ax
@@ -140,3 +157,10 @@ def accelerations(x, v, vol, rho, offsets, nbrs, G, rev, P, C, alpha, beta, c, h
         if bad[a]:
             return a
     return -1
+
+
+def pair_weights(vol, offsets, nbrs, G, rev):
+    """Ga_ab = V_a G_ab and Gb_ab = V_b G_ba, stored per pair: the reference weights never change, so the
+    reverse-pair lookup and the volume products are paid once instead of every step."""
+    first = np.repeat(np.arange(offsets.shape[0] - 1), np.diff(offsets))
+    return vol[first, None] * G, vol[nbrs, None] * G[rev]

@@ -121,7 +121,7 @@ class Solid(Strict):
     sets: dict[Name, Box] = {}
     clamped: list[Name] = []  # names of blocks or sets whose particles are held at zero displacement
     initial_velocity: InitialVelocity | None = None
-    cfl: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    cfl: Annotated[float, Field(gt=0.0, le=1.0)] = 0.3
     damping: NonNegativeFloat = 0.0  # Rayleigh mass-proportional damping xi [1/s], METHOD Eq. 45
     artificial_viscosity: ArtificialViscosity = ArtificialViscosity()
     # reference-gradient correction: "first_order" is Eq. 13-14 (exact for linear fields); "second_order" also

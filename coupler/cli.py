@@ -1,0 +1,128 @@
+"""sphfsi: the command line.
+
+    sphfsi run CASE.toml [--out DIR] [--set key.path=value ...] [--quiet]
+    sphfsi check CASE.toml [--set ...]
+    sphfsi plot DIR
+
+Exit status: 0 success, 2 bad input (case file, options), 3 a run that stopped before its end (unstable),
+130 interrupted.
+"""
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from sphcore.case import CaseError, load_case
+
+EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 3
+EXIT_INTERRUPTED = 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="sphfsi", description="SPH fluid-structure co-simulation")
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a case")
+    run.add_argument("case", help="case file (TOML)")
+    run.add_argument("--out", help="output directory (default: runs/<case name>)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                     help="override a case key, e.g. --set numerics.dx=0.0025 (repeatable)")
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    check = sub.add_parser("check", help="validate a case and print what would run")
+    check.add_argument("case")
+    check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
+    plot = sub.add_parser("plot", help="redraw the plots of a finished run")
+    plot.add_argument("dir")
+    return ap
+
+
+def _prepare(args):
+    """Load, validate and assemble the scene; every problem becomes a CaseError."""
+    from coupler.runner import build_participants
+    case, raw = load_case(args.case, args.overrides)
+    participants = build_participants(case, args.case)
+    try:
+        infos = [p.initialise() for p in participants]
+    except ValueError as e:  # geometry that the schema cannot see (e.g. a probe without neighbours)
+        raise CaseError(f"{args.case}: {e}") from None
+    return case, raw, participants, infos
+
+
+def cmd_check(args) -> int:
+    case, _, _, infos = _prepare(args)
+    end = case.case.end_time
+    print(f"case '{case.case.name}' ({args.case}): valid")
+    print(f"  end time {end:g} s, output every {case.output.interval:g} s "
+          f"({math.ceil(end / case.output.interval - 1e-9) + 1} frames), probes every {case.probe_interval:g} s")
+    for info in infos:
+        print(f"  participant {info['kind']}: {info['particles']} particles "
+              f"({', '.join(f'{k} {v}' for k, v in info['sets'].items())}; {info['clamped']} clamped)")
+        steps = math.ceil(end / info["stable_dt"])
+        print(f"    stable time step {info['stable_dt']:.4g} s (wave speed {info['wave_speed']:.4g} m/s), "
+              f"about {steps} steps to the end")
+    for name, p in case.probes.items():
+        print(f"  probe {name}: {p.body} material point at {list(p.position)}")
+    if case.validation:
+        print(f"  validation: {case.validation.kind} on probe '{case.validation.probe}'")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from coupler.runner import run_case
+    from coupler.validation import write_validation
+    from sphcore.output import read_probes
+    case, raw = load_case(args.case, args.overrides)
+    out = Path(args.out or Path("runs") / case.case.name)
+    summary = run_case(case, raw, args.case, out, quiet=args.quiet)
+    columns, data = read_probes(out)
+    result = write_validation(out, case, columns, data)
+    files = _plot(out)
+    print(f"finished '{case.case.name}': {summary['steps']} steps in {summary['wall_time']:.1f} s; output in {out}")
+    if result:
+        _print_validation(result)
+    for f in files:
+        print(f"  plot: {f}")
+    return 0
+
+
+def _print_validation(result: dict) -> None:
+    if result["kind"] == "oscillating_plate":
+        m, r, e = result["measured"], result["reference"], result["error_percent"]
+        print(f"  period t c0/L = {m['period_c0_over_L']:.3f} (reference {r['period_c0_over_L']:.3f}, "
+              f"{e['period']:+.2f} %);  amplitude A/L = {m['amplitude_over_L']:.4f} "
+              f"(reference {r['amplitude_over_L']:.4f}, {e['amplitude']:+.2f} %)")
+
+
+def _plot(out: Path) -> list[Path]:
+    from coupler.plotting import plot_run
+    return plot_run(out)
+
+
+def cmd_plot(args) -> int:
+    out = Path(args.dir)
+    if not (out / "run.json").is_file():
+        raise CaseError(f"{out}: not a run directory (no run.json)")
+    for f in _plot(out):
+        print(f"  plot: {f}")
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from coupler.runner import RunFailed
+    try:
+        return {"run": cmd_run, "check": cmd_check, "plot": cmd_plot}[args.command](args)
+    except CaseError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RunFailed as e:
+        print(f"error: run stopped: {e}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except KeyboardInterrupt:
+        print("interrupted; output written so far is kept", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""Run a case: assemble the participants the scene declares, drive them to the end time, write the output."""
+from pathlib import Path
+
+from sphcore.case.schema import Case
+from sphcore.output import RunWriter
+
+from .participant import Participant, ParticipantFailure
+from .progress import Progress
+
+
+class RunFailed(RuntimeError):
+    """The run stopped before its end time; the message says why and where the output is."""
+
+
+def build_participants(case: Case, source: str) -> list[Participant]:
+    """Only what the scene declares is constructed (a solid-only scene starts no fluid)."""
+    participants = []
+    if case.solid is not None:
+        from solid_service.participant import SolidParticipant
+        participants.append(SolidParticipant(case, source))
+    return participants
+
+
+class EventClock:
+    """Output and probe instants as integer multiples of their intervals, so that no drift accumulates."""
+
+    def __init__(self, end_time: float, *intervals: float):
+        self.end = end_time
+        self.intervals = intervals
+        self.counts = [1] * len(intervals)
+
+    def next_time(self) -> float:
+        return min([self.end] + [k * dt for k, dt in zip(self.counts, self.intervals)])
+
+    def due(self, t: float) -> list[bool]:
+        """Which events fall on t (advancing their counters)."""
+        hits = []
+        for i, dt in enumerate(self.intervals):
+            hit = abs(self.counts[i] * dt - t) <= 1e-9 * dt
+            if hit:
+                self.counts[i] += 1
+            hits.append(hit)
+        return hits
+
+
+def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False) -> dict:
+    out_dir = Path(out_dir)
+    participants = build_participants(case, source)
+    infos = [p.initialise() for p in participants]
+    columns = [c for p in participants for c in p.probe_columns()]
+    end = case.case.end_time
+    progress = Progress(end, case.output.progress_interval, quiet)
+    meta = {"source": source, "participants": infos}
+    with RunWriter(out_dir, raw, columns, meta) as writer:
+        def frame(t):
+            sets = {}
+            for p in participants:
+                sets.update(p.output_fields())
+            writer.write_frame(t, sets)
+
+        def probes(t):
+            if columns:
+                writer.write_probes(t, [v for p in participants for v in p.probe_values()])
+
+        t = 0.0
+        frame(t)
+        probes(t)
+        clock = EventClock(end, case.output.interval, case.probe_interval)
+        steps = 0
+        try:
+            while t < end * (1.0 - 1e-12):
+                t_next = clock.next_time()
+                for p in participants:
+                    steps += sum(p.advance(t_next).values())
+                t = t_next
+                frame_due, probe_due = clock.due(t)
+                if probe_due or t >= end * (1.0 - 1e-12):
+                    probes(t)
+                if frame_due or t >= end * (1.0 - 1e-12):
+                    frame(t)
+                progress.update(t, steps)
+        except ParticipantFailure as e:
+            frame(max(t, e.time))  # the state that failed, for diagnosis in ParaView
+            writer.update(steps=steps, wall_time=progress.wall_time,
+                          diagnostics=[p.diagnostics() for p in participants])
+            writer.close("failed", str(e))
+            raise RunFailed(f"{e}; output up to the failure kept in {out_dir}") from None
+        progress.update(t, steps, force=True)
+        summary = {"steps": steps, "wall_time": progress.wall_time,
+                   "diagnostics": [p.diagnostics() for p in participants]}
+        writer.update(**summary)
+    return summary
+

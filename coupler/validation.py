@@ -1,0 +1,110 @@
+"""Comparison of a finished run with its reference (the case's [validation] section): writes validation.json
+and a plot beside the run. One function pair per validation kind."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from sphcore.case.schema import Case
+
+
+def plate_reference(case: Case) -> dict:
+    """Linear (Euler-Bernoulli) plane-strain beam values for the oscillating plate (Gray et al. 2001)."""
+    val, mat, iv = case.validation, case.solid.material, case.solid.initial_velocity
+    e_plane = mat.young / (1.0 - mat.poisson_ratio ** 2)
+    k = iv.kl / val.length
+    omega = k * k * math.sqrt(e_plane * val.thickness ** 2 / (12.0 * mat.density))
+    bulk = mat.young / (3.0 * (1.0 - 2.0 * mat.poisson_ratio))
+    c0 = math.sqrt(bulk / mat.density)
+    period = 2.0 * math.pi / omega
+    return {"period_s": period, "omega_rad_s": omega, "c0_m_s": c0,
+            "period_c0_over_L": period * c0 / val.length,
+            "amplitude_over_L": iv.vf * c0 / omega / val.length}
+
+
+def zero_crossings(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Times where y changes sign, linearly interpolated; the start (y = 0 at t = 0) is not counted."""
+    s = np.sign(y)
+    idx = np.nonzero((s[:-1] * s[1:] < 0) | ((s[1:] == 0) & (s[:-1] != 0)))[0]
+    idx = idx[t[idx] > 0]
+    return t[idx] - y[idx] * (t[idx + 1] - t[idx]) / (y[idx + 1] - y[idx])
+
+
+def measure_plate(t: np.ndarray, y: np.ndarray) -> dict:
+    """Period from a least-squares fit of the zero-crossing times t_k = t_0 + k T/2, amplitude as the first
+    peak |y|. Needs at least one crossing after the start."""
+    crossings = zero_crossings(t, y)
+    if crossings.size == 0:
+        raise ValueError("the probe never crosses zero: the run is shorter than half a period")
+    if crossings.size == 1:
+        period = 2.0 * crossings[0]
+    else:
+        k = np.arange(crossings.size)
+        period = 2.0 * np.polyfit(k, crossings, 1)[0]
+    first = t <= crossings[0]
+    return {"period_s": float(period), "first_peak_m": float(np.abs(y[first]).max()),
+            "crossings_s": crossings.tolist()}
+
+
+def plate_validation(case: Case, columns: list[str], data: np.ndarray) -> dict:
+    val = case.validation
+    ref = plate_reference(case)
+    t = data[:, columns.index("t")]
+    y = data[:, columns.index(f"{val.probe}_y")]
+    m = measure_plate(t, y)
+    period = m["period_s"] * ref["c0_m_s"] / val.length
+    amp = m["first_peak_m"] / val.length
+    return {
+        "kind": "oscillating_plate",
+        "reference": {"source": "linear plane-strain beam theory, METHOD 6.1 (72.39, 0.115 at V_f = 0.01)",
+                      **ref},
+        "measured": {"period_c0_over_L": period, "amplitude_over_L": amp, **m},
+        "error_percent": {"period": 100.0 * (period / ref["period_c0_over_L"] - 1.0),
+                          "amplitude": 100.0 * (amp / ref["amplitude_over_L"] - 1.0)},
+    }
+
+
+def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarray) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sphcore.case.schema import Case as CaseModel
+    case = CaseModel.model_validate(run_info["case"])
+    result = plate_validation(case, columns, data)
+    ref, val = result["reference"], case.validation
+    t = data[:, columns.index("t")]
+    y = data[:, columns.index(f"{val.probe}_y")]
+    scale = ref["c0_m_s"] / val.length
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ts = np.linspace(0.0, t[-1], 800)
+    ax.plot(ts * scale, ref["amplitude_over_L"] * np.sin(ref["omega_rad_s"] * ts), "k--", lw=1.2,
+            label=f"linear beam theory (period {ref['period_c0_over_L']:.2f}, A/L {ref['amplitude_over_L']:.4f})")
+    meas = result["measured"]
+    ax.plot(t * scale, y / val.length, "C0", lw=1.6,
+            label=f"TL-SPH (period {meas['period_c0_over_L']:.2f}, {result['error_percent']['period']:+.2f} %; "
+                  f"A/L {meas['amplitude_over_L']:.4f}, {result['error_percent']['amplitude']:+.2f} %)")
+    ax.set_xlabel("t c0 / L")
+    ax.set_ylabel(f"{val.probe} vertical displacement / L")
+    ax.set_title(f"Oscillating plate, dx = {case.numerics.dx:g} m "
+                 f"({round(val.thickness / case.numerics.dx)} particles through the thickness)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    path = Path(out_dir) / "plate_tip.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+VALIDATORS = {"oscillating_plate": plate_validation}
+PLOTTERS = {"oscillating_plate": plot_plate}
+
+
+def write_validation(out_dir: Path, case: Case, columns: list[str], data: np.ndarray) -> dict | None:
+    if case.validation is None:
+        return None
+    result = VALIDATORS[case.validation.kind](case, columns, data)
+    (Path(out_dir) / "validation.json").write_text(json.dumps(result, indent=2))
+    return result

@@ -1,0 +1,66 @@
+"""The solid as a coupling participant: translates the coupler's calls into solver calls."""
+import numpy as np
+
+from coupler.participant import ParticipantFailure
+from sphcore.case.schema import Case
+from sphcore.probes import MaterialProbes
+
+from .scene import build_solver
+from .solver import SolidInstability
+
+
+class SolidParticipant:
+    kind = "solid"
+
+    def __init__(self, case: Case, source: str):
+        self.case = case
+        self.source = source
+        self.solver = None
+        self.sets = {}
+        self.interface = np.zeros(0, dtype=np.int64)
+        self._saved = None
+
+    def initialise(self) -> dict:
+        self.solver, self.sets = build_solver(self.case, self.source)
+        probes = {n: p for n, p in self.case.probes.items() if p.body == "solid"}
+        self.probes = MaterialProbes(list(probes), [p.position for p in probes.values()], self.solver.p.X,
+                                     self.solver.p.vol, self.solver.model.h)
+        p = self.solver.p
+        return {"kind": self.kind, "particles": int(p.n), "clamped": int((~p.free).sum()),
+                "sets": {k: int(len(v)) for k, v in self.sets.items()},
+                "stable_dt": self.solver.model.stable_dt, "wave_speed": self.solver.model.wave_speed,
+                "second_order_particles": int(self.solver.corrected.sum())}
+
+    def interface_kinematics(self):
+        return self.solver.kinematics(self.interface)
+
+    def set_interface_loads(self, forces):
+        self.solver.set_external_force(self.interface, forces)
+
+    def advance(self, t: float) -> dict:
+        try:
+            steps = self.solver.advance_to(t)
+        except SolidInstability as e:
+            raise ParticipantFailure(str(e), e.time) from e
+        return {"solid_steps": steps}
+
+    def save(self):
+        self._saved = self.solver.save_state()
+
+    def restore(self):
+        if self._saved is None:
+            raise RuntimeError("restore() without save()")
+        self.solver.restore_state(self._saved)
+
+    def probe_columns(self) -> list[str]:
+        return self.probes.columns
+
+    def probe_values(self) -> np.ndarray:
+        return self.probes.sample(self.solver.p.x - self.solver.p.X)
+
+    def output_fields(self):
+        return {"solid": self.solver.fields()}
+
+    def diagnostics(self) -> dict:
+        s = self.solver
+        return {"solid_steps": s.steps, "kinetic_energy": s.kinetic_energy(), "strain_energy": s.strain_energy()}
