@@ -1,0 +1,29 @@
+# Two commands on a fresh machine:
+#   make demo   sets up .venv and runs the main job (with its plot)
+#   make test   sets up .venv and runs the default test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: demo test validate bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+demo: $(BIN)/.installed
+	$(BIN)/sphfsi run cases/oscillating_plate.toml --out runs/demo
+
+test: $(BIN)/.installed
+	$(BIN)/python -m pytest
+
+validate: $(BIN)/.installed
+	$(BIN)/python -m pytest -m validation -s
+
+bench: $(BIN)/.installed
+	$(BIN)/python benchmarks/solid_step.py
+
+clean:
+	rm -rf $(VENV) runs
