@@ -23,6 +23,17 @@ def plate_reference(case: Case) -> dict:
             "amplitude_over_L": iv.vf * c0 / omega / val.length}
 
 
+def plate_continuum_periods(case: Case) -> dict:
+    """The same plate without the thin-beam assumptions: Timoshenko beam (shear, rotary inertia) and the
+    plane-strain elastic continuum clamped over its root face (2-D finite elements, 160 x 16 Q9)."""
+    from .plate_fe import cantilever_first_period, timoshenko_first_period
+    val, mat = case.validation, case.solid.material
+    args = (val.length, val.thickness, mat.young, mat.poisson_ratio, mat.density)
+    c0 = math.sqrt(mat.young / (3.0 * (1.0 - 2.0 * mat.poisson_ratio)) / mat.density)
+    return {"timoshenko_period_c0_over_L": timoshenko_first_period(*args) * c0 / val.length,
+            "continuum_fe_period_c0_over_L": cantilever_first_period(*args, nx=160, ny=16) * c0 / val.length}
+
+
 def zero_crossings(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Times where y changes sign, linearly interpolated; the start (y = 0 at t = 0) is not counted."""
     s = np.sign(y)
@@ -55,13 +66,22 @@ def plate_validation(case: Case, columns: list[str], data: np.ndarray) -> dict:
     m = measure_plate(t, y)
     period = m["period_s"] * ref["c0_m_s"] / val.length
     amp = m["first_peak_m"] / val.length
+    continuum = plate_continuum_periods(case)
+    if val.reference_period is not None:
+        target = {"source": "the case's [validation] reference values",
+                  "period_c0_over_L": val.reference_period, "amplitude_over_L": val.reference_amplitude}
+    else:
+        target = {"source": "linear plane-strain beam theory", **ref}
     return {
         "kind": "oscillating_plate",
-        "reference": {"source": "linear plane-strain beam theory, METHOD 6.1 (72.39, 0.115 at V_f = 0.01)",
-                      **ref},
+        "reference": target,
+        "beam_theory": ref,
+        "beyond_thin_beam": continuum,
         "measured": {"period_c0_over_L": period, "amplitude_over_L": amp, **m},
-        "error_percent": {"period": 100.0 * (period / ref["period_c0_over_L"] - 1.0),
-                          "amplitude": 100.0 * (amp / ref["amplitude_over_L"] - 1.0)},
+        "error_percent": {"period": 100.0 * (period / target["period_c0_over_L"] - 1.0),
+                          "amplitude": 100.0 * (amp / target["amplitude_over_L"] - 1.0),
+                          "period_vs_continuum": 100.0 * (period / continuum["continuum_fe_period_c0_over_L"]
+                                                          - 1.0)},
     }
 
 
@@ -73,7 +93,7 @@ def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarr
     from sphcore.case.schema import Case as CaseModel
     case = CaseModel.model_validate(run_info["case"])
     result = plate_validation(case, columns, data)
-    ref, val = result["reference"], case.validation
+    ref, val = result["beam_theory"], case.validation
     t = data[:, columns.index("t")]
     y = data[:, columns.index(f"{val.probe}_y")]
     scale = ref["c0_m_s"] / val.length

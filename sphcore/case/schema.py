@@ -141,6 +141,16 @@ class Validation(Strict):
     probe: Name
     length: PositiveFloat
     thickness: PositiveFloat
+    # published values to measure the error against (dimensionless period t c0/L and amplitude A/L);
+    # without them the errors are against the linear beam formula evaluated for this case
+    reference_period: PositiveFloat | None = None
+    reference_amplitude: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _both_or_neither(self):
+        if (self.reference_period is None) != (self.reference_amplitude is None):
+            raise ValueError("give both reference_period and reference_amplitude, or neither")
+        return self
 
 
 class Case(Strict):
@@ -155,6 +165,13 @@ class Case(Strict):
     def _has_participant(self):
         if self.solid is None:
             raise ValueError("the case declares no participant: add a [solid] section")
+        return self
+
+    @model_validator(mode="after")
+    def _validation_probe_exists(self):
+        if self.validation is not None and self.validation.probe not in self.probes:
+            raise ValueError(f"validation.probe '{self.validation.probe}' is not one of the probes "
+                             f"({', '.join(self.probes) or 'none declared'})")
         return self
 
     @property
