@@ -95,6 +95,7 @@ def _print_validation(result: dict) -> None:
 
 
 def _plot(out: Path) -> list[Path]:
+    import coupler.validation  # noqa: F401  (registers the validation plotters)
     from coupler.plotting import plot_run
     return plot_run(out)
 

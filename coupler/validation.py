@@ -8,6 +8,8 @@ import numpy as np
 
 from sphcore.case.schema import Case
 
+from .plotting import VALIDATION_PLOTTERS
+
 
 def plate_reference(case: Case) -> dict:
     """Linear (Euler-Bernoulli) plane-strain beam values for the oscillating plate (Gray et al. 2001)."""
@@ -97,20 +99,21 @@ def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarr
     t = data[:, columns.index("t")]
     y = data[:, columns.index(f"{val.probe}_y")]
     scale = ref["c0_m_s"] / val.length
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+    fig, ax = plt.subplots(figsize=(8, 4.8))
     ts = np.linspace(0.0, t[-1], 800)
     ax.plot(ts * scale, ref["amplitude_over_L"] * np.sin(ref["omega_rad_s"] * ts), "k--", lw=1.2,
             label=f"linear beam theory (period {ref['period_c0_over_L']:.2f}, A/L {ref['amplitude_over_L']:.4f})")
-    meas = result["measured"]
+    meas, target, err = result["measured"], result["reference"], result["error_percent"]
     ax.plot(t * scale, y / val.length, "C0", lw=1.6,
-            label=f"TL-SPH (period {meas['period_c0_over_L']:.2f}, {result['error_percent']['period']:+.2f} %; "
-                  f"A/L {meas['amplitude_over_L']:.4f}, {result['error_percent']['amplitude']:+.2f} %)")
+            label=f"TL-SPH: period {meas['period_c0_over_L']:.2f} ({err['period']:+.2f} % vs "
+                  f"{target['period_c0_over_L']:.2f}), A/L {meas['amplitude_over_L']:.4f} ({err['amplitude']:+.2f} % "
+                  f"vs {target['amplitude_over_L']:.3f})")
     ax.set_xlabel("t c0 / L")
     ax.set_ylabel(f"{val.probe} vertical displacement / L")
     ax.set_title(f"Oscillating plate, dx = {case.numerics.dx:g} m "
                  f"({round(val.thickness / case.numerics.dx)} particles through the thickness)")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1, fontsize=8, frameon=False)
     fig.tight_layout()
     path = Path(out_dir) / "plate_tip.png"
     fig.savefig(path, dpi=120)
@@ -119,7 +122,7 @@ def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarr
 
 
 VALIDATORS = {"oscillating_plate": plate_validation}
-PLOTTERS = {"oscillating_plate": plot_plate}
+VALIDATION_PLOTTERS.update({"oscillating_plate": plot_plate})
 
 
 def write_validation(out_dir: Path, case: Case, columns: list[str], data: np.ndarray) -> dict | None:
