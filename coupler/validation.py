@@ -88,18 +88,18 @@ def plate_validation(case: Case, columns: list[str], data: np.ndarray) -> dict:
 
 
 def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarray) -> list[Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    from sphcore.case.schema import Case as CaseModel
-    case = CaseModel.model_validate(run_info["case"])
+    case = Case.model_validate(run_info["case"])
     result = plate_validation(case, columns, data)
     ref, val = result["beam_theory"], case.validation
     t = data[:, columns.index("t")]
     y = data[:, columns.index(f"{val.probe}_y")]
     scale = ref["c0_m_s"] / val.length
-    fig, ax = plt.subplots(figsize=(8, 4.8))
+    fig = Figure(figsize=(8, 4.8))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     ts = np.linspace(0.0, t[-1], 800)
     ax.plot(ts * scale, ref["amplitude_over_L"] * np.sin(ref["omega_rad_s"] * ts), "k--", lw=1.2,
             label=f"linear beam theory (period {ref['period_c0_over_L']:.2f}, A/L {ref['amplitude_over_L']:.4f})")
@@ -117,7 +117,6 @@ def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarr
     fig.tight_layout()
     path = Path(out_dir) / "plate_tip.png"
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return [path]
 
 
