@@ -72,6 +72,18 @@ def first_order_gradient_weights(pos, vol, offsets, neighbours, gradw, L):
     return G
 
 
+@nb.njit(cache=True, inline="always")
+def _quadratic_basis(pos, a, b, h, p):
+    """Taylor basis of f_b - f_a: (dx, dy, dx^2/2, dx dy, dy^2/2), lengths scaled by h for conditioning."""
+    dx = (pos[b, 0] - pos[a, 0]) / h
+    dy = (pos[b, 1] - pos[a, 1]) / h
+    p[0] = dx
+    p[1] = dy
+    p[2] = 0.5 * dx * dx
+    p[3] = dx * dy
+    p[4] = 0.5 * dy * dy
+
+
 @nb.njit(cache=True, parallel=True)
 def second_order_gradient_weights(pos, vol, offsets, neighbours, wab, h, fallback):
     """Per-pair gradient weights exact for quadratic fields: weighted least squares of the Taylor expansion
@@ -90,13 +102,7 @@ def second_order_gradient_weights(pos, vol, offsets, neighbours, wab, h, fallbac
         p = np.empty(5)
         for k in range(offsets[a], offsets[a + 1]):
             b = neighbours[k]
-            dx = (pos[b, 0] - pos[a, 0]) / h
-            dy = (pos[b, 1] - pos[a, 1]) / h
-            p[0] = dx
-            p[1] = dy
-            p[2] = 0.5 * dx * dx
-            p[3] = dx * dy
-            p[4] = 0.5 * dy * dy
+            _quadratic_basis(pos, a, b, h, p)
             wk = vol[b] * wab[k]
             for i in range(5):
                 for j in range(5):
@@ -112,13 +118,7 @@ def second_order_gradient_weights(pos, vol, offsets, neighbours, wab, h, fallbac
         Minv = np.linalg.inv(M)
         for k in range(offsets[a], offsets[a + 1]):
             b = neighbours[k]
-            dx = (pos[b, 0] - pos[a, 0]) / h
-            dy = (pos[b, 1] - pos[a, 1]) / h
-            p[0] = dx
-            p[1] = dy
-            p[2] = 0.5 * dx * dx
-            p[3] = dx * dy
-            p[4] = 0.5 * dy * dy
+            _quadratic_basis(pos, a, b, h, p)
             wk = vol[b] * wab[k] / h
             gx = 0.0
             gy = 0.0

@@ -38,50 +38,45 @@ def _bin_sources(src, radius, x0, y0, nx, ny):
     return count, order
 
 
+@nb.njit(cache=True, inline="always")
+def _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, out, k):
+    """Visit the sources within radius of query particle a; with k >= 0 write them to out[k:], else only
+    count them. Returns the count."""
+    r2 = radius * radius
+    qx = query[a, 0]
+    qy = query[a, 1]
+    cx = int(math.floor((qx - x0) / radius))
+    cy = int(math.floor((qy - y0) / radius))
+    m = 0
+    for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
+        for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
+            c = jy * nx + jx
+            for s in range(cell_start[c], cell_start[c + 1]):
+                b = order[s]
+                if exclude_self and b == a:
+                    continue
+                dx = qx - src[b, 0]
+                dy = qy - src[b, 1]
+                if dx * dx + dy * dy < r2:
+                    if k >= 0:
+                        out[k + m] = b
+                    m += 1
+    return m
+
+
 @nb.njit(cache=True, parallel=True)
 def _search(query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self):
+    # two passes (count, then fill) so that the CSR arrays are allocated once, exactly
     nq = query.shape[0]
-    r2 = radius * radius
     counts = np.zeros(nq + 1, dtype=np.int64)
+    none = np.empty(0, dtype=np.int64)
     for a in nb.prange(nq):
-        qx = query[a, 0]
-        qy = query[a, 1]
-        cx = int(math.floor((qx - x0) / radius))
-        cy = int(math.floor((qy - y0) / radius))
-        m = 0
-        for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = jy * nx + jx
-                for s in range(cell_start[c], cell_start[c + 1]):
-                    b = order[s]
-                    if exclude_self and b == a:
-                        continue
-                    dx = qx - src[b, 0]
-                    dy = qy - src[b, 1]
-                    if dx * dx + dy * dy < r2:
-                        m += 1
-        counts[a + 1] = m
+        counts[a + 1] = _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, none, -1)
     for a in range(nq):
         counts[a + 1] += counts[a]
     nbrs = np.empty(counts[nq], dtype=np.int64)
     for a in nb.prange(nq):
-        qx = query[a, 0]
-        qy = query[a, 1]
-        cx = int(math.floor((qx - x0) / radius))
-        cy = int(math.floor((qy - y0) / radius))
-        k = counts[a]
-        for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                c = jy * nx + jx
-                for s in range(cell_start[c], cell_start[c + 1]):
-                    b = order[s]
-                    if exclude_self and b == a:
-                        continue
-                    dx = qx - src[b, 0]
-                    dy = qy - src[b, 1]
-                    if dx * dx + dy * dy < r2:
-                        nbrs[k] = b
-                        k += 1
+        _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, nbrs, counts[a])
     return counts, nbrs
 
 
