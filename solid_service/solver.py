@@ -11,7 +11,7 @@ from sphcore.kernel import SUPPORT, pair_kernels
 from sphcore.neighbours import neighbour_lists
 
 from .integrate import run_steps
-from .tlsph import NON_POSITIVE_JACOBIAN, accelerations, deformation_and_stress, pair_weights
+from .tlsph import NON_FINITE, NON_POSITIVE_JACOBIAN, accelerations, deformation_and_stress, pair_weights
 
 
 @dataclass
@@ -107,7 +107,7 @@ class SolidSolver:
         bad = accelerations(self.p.x, self.p.v, self.p.vol, m.density, self.offsets, self.nbrs, self.Ga, self.Gb,
                             self.P, self.C, m.av_alpha, m.av_beta, m.wave_speed, m.h, self.f_ext, self.acc)
         if bad >= 0:
-            self._raise(2, bad)
+            self._raise(NON_FINITE, bad)
 
     def _raise(self, status, particle):
         reason = {NON_POSITIVE_JACOBIAN: "det F <= 0 or non-finite deformation gradient"}.get(
