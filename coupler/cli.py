@@ -61,6 +61,9 @@ def cmd_check(args) -> int:
         steps = math.ceil(end / info["stable_dt"])
         print(f"    stable time step {info['stable_dt']:.4g} s (wave speed {info['wave_speed']:.4g} m/s), "
               f"about {steps} steps to the end")
+        if "second_order_particles" in info:
+            print(f"    second-order gradient weights on {info['second_order_particles']} of "
+                  f"{info['particles']} particles (the rest fall back to lower order)")
     for name, p in case.probes.items():
         print(f"  probe {name}: {p.body} material point at {list(p.position)}")
     if case.validation:
