@@ -1,0 +1,278 @@
+"""Pressure Poisson equation of the ISPH projection step (METHOD Eq. 12, 17, 20-21): assembly and solution.
+
+Sign convention. The matrix represents the NEGATIVE SPH Laplacian of Eq. 12,
+
+    (-lap P)_a = sum_b k_ab (P_a - P_b),   k_ab = -2 V_b (r_ab . grad_a W_ab) / (r_ab^2 + eta^2) >= 0,
+
+with r_ab = r_a - r_b and eta = 0.1 h. Because dW/dr <= 0, every k_ab is non-negative, so the diagonal
+D_a = sum_b k_ab is positive and every off-diagonal entry -k_ab is non-positive, with zero row sums in the
+interior: an M-matrix-like operator, close to symmetric positive definite once a Dirichlet row anchors it.
+(The opposite sign would make it negative definite, and AMG and ILU are built for the M-matrix form.)
+The projection equation div(grad P / rho) = div(u*) / dt (Eq. 17) with constant density therefore reads
+
+    A P = B,   B_a = -rho (div u*)_a / dt.
+
+Free surface (Eq. 20-21). Row a is D_a P_a + alpha_a sum_b (-k_ab) P_b = alpha_a B_a: the off-diagonal part
+and the right-hand side are scaled by alpha_a, the diagonal is not. alpha_a = 0 gives D_a P_a = 0, i.e. the
+Dirichlet condition P_a = 0, without removing the row, so the particle numbering does not change. The weighting
+makes the matrix non-symmetric, and non-uniform volumes do too, so the Krylov methods here are BiCGSTAB and
+GMRES, never CG.
+"""
+import math
+import time
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import connected_components
+
+from sphcore.kernel import grad_w
+
+ETA_FACTOR = 0.1  # eta = 0.1 h keeps 1/(r^2 + eta^2) finite for (near-)coincident particles
+# Eq. 21 thresholds on the divergence of position
+SURFACE_DIV_R = 1.4
+INTERIOR_DIV_R = 1.6
+
+
+class PPEError(RuntimeError):
+    """The pressure system could not be solved to the requested tolerance, or it is singular."""
+
+
+# --------------------------------------------------------------------------------------------- assembly
+
+@nb.njit(cache=True, parallel=True)
+def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, h, row_offset, col_offset, rows, cols, vals, start):
+    """Off-diagonal COO triplets of Eq. 12 for query set a against source set b.
+
+    Pair k of the CSR neighbour list (offsets, nbrs) (from neighbour_lists(pos_a, 2h, pos_b), or of a set
+    against itself) is written at index start + k: row row_offset + a, column col_offset + b, value
+    -k_ab = 2 V_b (r_ab . grad_a W_ab) / (r_ab^2 + eta^2) <= 0. These are the UNWEIGHTED entries of -lap; the
+    diagonal is minus their row sum (build_matrix takes it with np.bincount before applying alpha).
+    Returns start + number of pairs, the next free slot.
+    """
+    n = offsets.shape[0] - 1
+    eta2 = (ETA_FACTOR * h) ** 2
+    for a in nb.prange(n):
+        xa = pos_a[a, 0]
+        ya = pos_a[a, 1]
+        for k in range(offsets[a], offsets[a + 1]):
+            b = nbrs[k]
+            dx = xa - pos_b[b, 0]
+            dy = ya - pos_b[b, 1]
+            gx, gy = grad_w(dx, dy, h)
+            j = start + k
+            rows[j] = row_offset + a
+            cols[j] = col_offset + b
+            vals[j] = 2.0 * vol_b[b] * (dx * gx + dy * gy) / (dx * dx + dy * dy + eta2)
+    return start + nbrs.shape[0]
+
+
+@nb.njit(cache=True, parallel=True)
+def position_divergence_block(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
+    """Add this block's share of div r_a = -sum_b V_b r_ab . grad_a W_ab (about 2 inside a full kernel) to out."""
+    n = offsets.shape[0] - 1
+    for a in nb.prange(n):
+        s = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            b = nbrs[k]
+            dx = pos_a[a, 0] - pos_b[b, 0]
+            dy = pos_a[a, 1] - pos_b[b, 1]
+            gx, gy = grad_w(dx, dy, h)
+            s -= vol_b[b] * (dx * gx + dy * gy)
+        out[a] += s
+
+
+def surface_weight(div_r):
+    """alpha of Eq. 21 from the divergence of position: 1 inside, 0 at the free surface, a cosine ramp between."""
+    d = np.asarray(div_r, dtype=np.float64)
+    t = np.clip((d - SURFACE_DIV_R) / (INTERIOR_DIV_R - SURFACE_DIV_R), 0.0, 1.0)
+    return 0.5 * (1.0 - np.cos(math.pi * t))
+
+
+def build_matrix(blocks, positions, volumes, h, alpha=None):
+    """The PPE matrix over several particle sets, as scipy.sparse CSR.
+
+    blocks     list of (query set index, source set index, offsets, nbrs), each CSR list from
+               neighbour_lists(positions[q], 2h, positions[s]) (or neighbour_lists(positions[q], 2h) for q == s)
+    positions  list of (n_i, 2) arrays, one per set; the global unknown of particle j of set i is
+               sum(n_0 .. n_{i-1}) + j
+    volumes    list of (n_i,) arrays
+    alpha      per-row weight of Eq. 20 over all sets (length sum n_i), or None for 1 everywhere
+
+    A set that is never a query (no row pairs), or a particle without neighbours, gets the row P = 0 with a
+    diagonal of the size of the others, so the matrix stays non-singular and well scaled. Multiply the
+    right-hand side by the same alpha (B -> alpha B).
+    """
+    sizes = [len(p) for p in positions]
+    if len(volumes) != len(sizes) or any(len(v) != n for v, n in zip(volumes, sizes)):
+        raise ValueError("one volume per particle and set is needed")
+    first = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    n = int(first[-1])
+    npairs = sum(len(b[3]) for b in blocks)
+    rows = np.empty(npairs + n, dtype=np.int64)
+    cols = np.empty(npairs + n, dtype=np.int64)
+    vals = np.empty(npairs + n)
+    start = 0
+    for q, s, offsets, nbrs in blocks:
+        if len(offsets) != sizes[q] + 1:
+            raise ValueError(f"block ({q}, {s}): offsets has {len(offsets)} entries for {sizes[q]} query particles")
+        start = assemble_ppe_block(np.ascontiguousarray(positions[q], dtype=np.float64),
+                                   np.ascontiguousarray(positions[s], dtype=np.float64),
+                                   np.ascontiguousarray(volumes[s], dtype=np.float64),
+                                   offsets, nbrs, float(h), int(first[q]), int(first[s]), rows, cols, vals, start)
+    off = slice(0, npairs)
+    diag = -np.bincount(rows[off], weights=vals[off], minlength=n)
+    empty = diag <= 0.0
+    if empty.any():
+        diag[empty] = diag[~empty].mean() if (~empty).any() else 1.0
+    if alpha is not None:
+        alpha = np.asarray(alpha, dtype=np.float64)
+        if alpha.shape != (n,):
+            raise ValueError(f"alpha has shape {alpha.shape}, the system has {n} rows")
+        vals[off] *= alpha[rows[off]]
+    rows[npairs:] = np.arange(n)
+    cols[npairs:] = np.arange(n)
+    vals[npairs:] = diag
+    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+
+
+# --------------------------------------------------------------------------------------------- solution
+
+def check_anchored(A):
+    """Raise PPEError when the system is singular in the way a PPE can be: a connected group of rows with
+    zero row sums (pure Neumann) and no Dirichlet or partially weighted row fixes the pressure level."""
+    A = sp.csr_matrix(A)
+    d = A.diagonal()
+    if not (d > 0.0).all():
+        bad = np.nonzero(~(d > 0.0))[0]
+        raise PPEError(f"PPE matrix has {len(bad)} rows with a non-positive diagonal (first: row {bad[0]})")
+    rowsum = A @ np.ones(A.shape[0])
+    anchored = np.abs(rowsum) > 1e-8 * d
+    ncomp, label = connected_components(A, directed=True, connection="weak")
+    has_anchor = np.bincount(label, weights=anchored.astype(np.float64), minlength=ncomp) > 0
+    if not has_anchor.all():
+        free = np.isin(label, np.nonzero(~has_anchor)[0])
+        raise PPEError(f"PPE matrix is singular: {int(free.sum())} rows in {int((~has_anchor).sum())} connected "
+                       f"group(s) have no Dirichlet (free-surface, alpha < 1) row, so the pressure there is fixed "
+                       f"only up to a constant (first such row: {int(np.nonzero(free)[0][0])})")
+
+
+class PressureSolver:
+    """Solve A p = b to a relative residual ||A p - b|| / ||b|| <= rtol.
+
+    method  "direct"        sparse LU (SuperLU, COLAMD ordering)
+            "ilu_bicgstab"  incomplete LU (scipy spilu) preconditioning BiCGSTAB
+            "ilu_gmres"     incomplete LU preconditioning restarted GMRES
+            "amg"           algebraic multigrid V-cycle (pyamg, Ruge-Stuben by default, or "sa" for smoothed
+                            aggregation) preconditioning BiCGSTAB
+    The preconditioner is rebuilt for every call because the particles, and so the matrix, change every step.
+    The residual reported is recomputed from the returned p, not taken from the Krylov recursion.
+    """
+    METHODS = ("direct", "ilu_bicgstab", "ilu_gmres", "amg")
+
+    def __init__(self, method="amg", rtol=1e-8, max_iterations=1000, check=True, ilu_drop_tol=1e-4,
+                 ilu_fill_factor=10.0, gmres_restart=50, amg_kind="ruge_stuben"):
+        if method not in self.METHODS:
+            raise ValueError(f"unknown PPE solver {method!r}; choose one of {', '.join(self.METHODS)}")
+        if not 0.0 < rtol < 1.0:
+            raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
+        if amg_kind not in ("ruge_stuben", "sa"):
+            raise ValueError(f"amg_kind must be 'ruge_stuben' or 'sa', got {amg_kind!r}")
+        self.method = method
+        self.rtol = float(rtol)
+        self.max_iterations = int(max_iterations)
+        self.check = check
+        self.ilu_drop_tol = ilu_drop_tol
+        self.ilu_fill_factor = ilu_fill_factor
+        self.gmres_restart = int(gmres_restart)
+        self.amg_kind = amg_kind
+
+    def solve(self, A, b, x0=None):
+        """Returns (p, info), info = {"iterations", "residual", "method", "setup_seconds", "solve_seconds"}."""
+        A = sp.csr_matrix(A)
+        b = np.asarray(b, dtype=np.float64)
+        if b.shape != (A.shape[0],):
+            raise ValueError(f"right-hand side has shape {b.shape}, matrix is {A.shape}")
+        if not np.isfinite(b).all():
+            raise PPEError(f"{self.method}: right-hand side is not finite")
+        if self.check:
+            check_anchored(A)
+        bnorm = np.linalg.norm(b)
+        info = {"iterations": 0, "residual": 0.0, "method": self.method, "setup_seconds": 0.0, "solve_seconds": 0.0}
+        if bnorm == 0.0:
+            return np.zeros_like(b), info
+        if self.method == "direct":
+            p, iters, t_setup, t_solve = self._direct(A, b)
+        else:
+            p, iters, t_setup, t_solve = self._krylov(A, b, x0, bnorm)
+        res = self._residual(A, p, b, bnorm)
+        info.update(iterations=int(iters), residual=float(res), setup_seconds=t_setup, solve_seconds=t_solve)
+        if not res <= self.rtol:
+            raise PPEError(f"PPE solver {self.method} did not converge: relative residual {res:.3e} > rtol "
+                           f"{self.rtol:.1e} after {iters} iterations (max {self.max_iterations})")
+        return p, info
+
+    @staticmethod
+    def _residual(A, p, b, bnorm):
+        if not np.isfinite(p).all():
+            return math.inf
+        return np.linalg.norm(A @ p - b) / bnorm
+
+    def _direct(self, A, b):
+        t0 = time.perf_counter()
+        try:
+            lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
+        except RuntimeError as e:  # SuperLU reports an exactly singular factor this way
+            raise PPEError(f"PPE solver direct failed: {e} (iterations 0, residual not available)") from e
+        t1 = time.perf_counter()
+        p = lu.solve(b)
+        # one refinement step recovers the digits lost to pivoting on badly scaled rows
+        p += lu.solve(b - A @ p)
+        return p, 1, t1 - t0, time.perf_counter() - t1
+
+    def _preconditioner(self, A):
+        n = A.shape[0]
+        if self.method == "amg":
+            import pyamg
+            if self.amg_kind == "sa":
+                ml = pyamg.smoothed_aggregation_solver(A, symmetry="nonsymmetric", max_coarse=500,
+                                                      coarse_solver="splu")
+            else:
+                ml = pyamg.ruge_stuben_solver(A, max_coarse=500, coarse_solver="splu")
+            # splu, not the default pinv: an SVD of the coarsest level costs more than the whole V-cycle
+            return ml.aspreconditioner(cycle="V")
+        try:
+            ilu = spla.spilu(A.tocsc(), drop_tol=self.ilu_drop_tol, fill_factor=self.ilu_fill_factor)
+        except RuntimeError as e:
+            raise PPEError(f"PPE solver {self.method}: incomplete factorisation failed: {e}") from e
+        return spla.LinearOperator((n, n), matvec=ilu.solve, dtype=np.float64)
+
+    def _krylov(self, A, b, x0, bnorm):
+        t0 = time.perf_counter()
+        M = self._preconditioner(A)
+        t1 = time.perf_counter()
+        x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
+        count = [0]
+
+        def tick(_):
+            count[0] += 1
+
+        # The Krylov recursions test their own updated residual, which drifts from the true one; restart from
+        # the current iterate (a few times at most) until the recomputed residual meets rtol.
+        inner = 0.5 * self.rtol
+        for _ in range(4):
+            left = self.max_iterations - count[0]
+            if left <= 0:
+                break
+            if self.method == "ilu_gmres":
+                m = min(self.gmres_restart, left)
+                x, _ = spla.gmres(A, b, x0=x, rtol=inner, atol=0.0, restart=m, maxiter=max(1, left // m), M=M,
+                                  callback=tick, callback_type="pr_norm")
+            else:
+                x, _ = spla.bicgstab(A, b, x0=x, rtol=inner, atol=0.0, maxiter=left, M=M, callback=tick)
+            res = self._residual(A, x, b, bnorm)
+            if not math.isfinite(res) or res <= self.rtol:
+                break
+            inner *= 0.2
+        return x, count[0], t1 - t0, time.perf_counter() - t1
