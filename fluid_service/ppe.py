@@ -17,6 +17,9 @@ and the right-hand side are scaled by alpha_a, the diagonal is not. alpha_a = 0 
 Dirichlet condition P_a = 0, without removing the row, so the particle numbering does not change. The weighting
 makes the matrix non-symmetric, and non-uniform volumes do too, so the Krylov methods here are BiCGSTAB and
 GMRES, never CG.
+
+alpha itself comes from fluid_service.free_surface.ppe_weights (div r from fluid_service.operators); the
+matrix applied to a field equals minus fluid_service.operators.laplacian summed over the same blocks.
 """
 import math
 import time
@@ -30,9 +33,6 @@ from scipy.sparse.csgraph import connected_components
 from sphcore.kernel import grad_w
 
 ETA_FACTOR = 0.1  # eta = 0.1 h keeps 1/(r^2 + eta^2) finite for (near-)coincident particles
-# Eq. 21 thresholds on the divergence of position
-SURFACE_DIV_R = 1.4
-INTERIOR_DIV_R = 1.6
 
 
 class PPEError(RuntimeError):
@@ -68,28 +68,6 @@ def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, h, row_offset, col_of
     return start + nbrs.shape[0]
 
 
-@nb.njit(cache=True, parallel=True)
-def position_divergence_block(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
-    """Add this block's share of div r_a = -sum_b V_b r_ab . grad_a W_ab (about 2 inside a full kernel) to out."""
-    n = offsets.shape[0] - 1
-    for a in nb.prange(n):
-        s = 0.0
-        for k in range(offsets[a], offsets[a + 1]):
-            b = nbrs[k]
-            dx = pos_a[a, 0] - pos_b[b, 0]
-            dy = pos_a[a, 1] - pos_b[b, 1]
-            gx, gy = grad_w(dx, dy, h)
-            s -= vol_b[b] * (dx * gx + dy * gy)
-        out[a] += s
-
-
-def surface_weight(div_r):
-    """alpha of Eq. 21 from the divergence of position: 1 inside, 0 at the free surface, a cosine ramp between."""
-    d = np.asarray(div_r, dtype=np.float64)
-    t = np.clip((d - SURFACE_DIV_R) / (INTERIOR_DIV_R - SURFACE_DIV_R), 0.0, 1.0)
-    return 0.5 * (1.0 - np.cos(math.pi * t))
-
-
 def build_matrix(blocks, positions, volumes, h, alpha=None):
     """The PPE matrix over several particle sets, as scipy.sparse CSR.
 
@@ -100,9 +78,10 @@ def build_matrix(blocks, positions, volumes, h, alpha=None):
     volumes    list of (n_i,) arrays
     alpha      per-row weight of Eq. 20 over all sets (length sum n_i), or None for 1 everywhere
 
-    A set that is never a query (no row pairs), or a particle without neighbours, gets the row P = 0 with a
-    diagonal of the size of the others, so the matrix stays non-singular and well scaled. Multiply the
-    right-hand side by the same alpha (B -> alpha B).
+    A particle without neighbours (a splash particle, or a set that is never a query) would get an empty row;
+    it gets a diagonal of the mean size of the others instead, so the matrix stays non-singular and well scaled,
+    and with its B = 0 (no neighbours, no divergence) its pressure is 0. Multiply the right-hand side by the same
+    alpha (B -> alpha B).
     """
     sizes = [len(p) for p in positions]
     if len(volumes) != len(sizes) or any(len(v) != n for v, n in zip(volumes, sizes)):

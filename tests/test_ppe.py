@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fluid_service.ppe import PPEError, PressureSolver, build_matrix, surface_weight
+from fluid_service.operators import laplacian
+from fluid_service.ppe import PPEError, PressureSolver, build_matrix
 from sphcore.geometry import inside_box, lattice_block
 from sphcore.neighbours import neighbour_lists
 
@@ -81,6 +82,14 @@ def test_blocks_of_several_sets_give_the_one_set_matrix():
     split = build_matrix(blocks, sets, vols, h, alpha[order])
     whole = one_set(pos, vol, h, alpha)[order][:, order]
     assert abs(split - whole).max() < 1e-12 * abs(whole).max()
+    # unweighted, the matrix is minus the fluid's explicit Eq. 12 operator summed over the same blocks
+    f = np.sin(3 * pos[order, 0]) + pos[order, 1] ** 3
+    fs = [f[:len(sets[0])], f[len(sets[0]):]]
+    lap = [np.zeros(len(sets[0])), np.zeros(len(sets[1]))]
+    for q, s, off, nb in blocks:
+        laplacian(sets[q], fs[q], sets[s], fs[s], vols[s], off, nb, h, lap[q])
+    plain = build_matrix(blocks, sets, vols, h)
+    assert np.abs(plain @ f + np.concatenate(lap)).max() < 1e-10 * np.abs(plain @ f).max()
 
 
 def nonsymmetric_problem(seed=0):
@@ -144,11 +153,6 @@ def test_unchecked_inconsistent_system_fails_with_method_iterations_and_residual
         PressureSolver(method, check=False, max_iterations=40).solve(A, b)
     msg = str(e.value)
     assert "residual" in msg and "iterations" in msg, msg
-
-
-def test_surface_weight_eq21():
-    a = surface_weight([0.0, 1.4, 1.5, 1.6, 2.0])
-    assert a == pytest.approx([0.0, 0.0, 0.5, 1.0, 1.0])
 
 
 def test_bad_arguments():
