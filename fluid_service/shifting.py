@@ -18,8 +18,11 @@ Sign and scale of Eq. 24, Dr_a = eps * rbar_a with rbar_a = sum_b V_b r_ab W_ab 
   15-30 steps without overshoot, and the shift stays far below dx, where the first-order Taylor transfer of
   Eq. 22 is accurate. Normalising by sum_b V_b W_ab would only scale this by 1/0.68 and was not adopted.
 - The cap |Dr| <= 0.2 h (after Lind et al.) shortens the vector and keeps its direction. With eps <= 0.2 it is
-  hardly ever reached (|rbar| <= 0.34 h measured for a lattice jittered by +-0.45 dx); it guards against
+  hardly ever reached (|rbar| <= 0.35 h measured for a lattice jittered by +-0.45 dx); it guards against
   particles that come very close, and against a larger eps.
+- At a flat free surface rbar = 0.22 dx points straight out of the fluid (the missing half of the support looks
+  like an empty region), so the standard shift moves the surface row outward by 0.044 dx per call at eps = 0.2:
+  the drift that `free_surface_shift` removes.
 
 All functions are elementwise over particles; a threaded loop would cost more to compile and launch than it saves,
 so none is parallel.

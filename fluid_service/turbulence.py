@@ -31,7 +31,8 @@ def sps_viscosity(grad_u, h, coefficient):
     """Eddy viscosity nu_T per particle (Eq. 3) from grad_u (n,2,2), grad_u[a][i, j] = du_i/dx_j, Delta = h and
     z = coefficient in [0.1, 0.25]."""
     if not COEFFICIENT_MIN <= coefficient <= COEFFICIENT_MAX:
-        raise ValueError(f"SPS coefficient z must lie in [{COEFFICIENT_MIN}, {COEFFICIENT_MAX}], got {coefficient}")
+        raise ValueError(
+            f"SPS coefficient z must lie in [{COEFFICIENT_MIN}, {COEFFICIENT_MAX}], got {coefficient}")
     if not (h > 0.0 and math.isfinite(h)):
         raise ValueError(f"smoothing length h must be positive and finite, got {h}")
     grad_u = np.ascontiguousarray(grad_u, dtype=np.float64)

@@ -1,14 +1,17 @@
 """Particle shifting (Eq. 22-33) and the SPS eddy viscosity (Eq. 3) on lattices, spacing dx, h = 1.2 dx.
 
 Measured values behind the tolerances:
-- perfect lattice, full support: |rbar| <= 1e-18 m, so the shift is zero to round-off;
-- one particle displaced by 0.1 dx: rbar = -0.304 d in any direction, so dr = -0.0304 d at eps = 0.1 and
-  -0.0609 d at eps = 0.2 (|dr| = 0.003-0.006 dx), antiparallel to d to 1e-3 rad;
-- lattice jittered by +-0.45 dx: |eps rbar| <= 0.07 h at eps = 0.2, under the cap 0.2 h; at eps = 2 the cap is
-  active and |dr| = 0.2 h exactly, the direction kept;
-- tank with a free top, jitter 0.05 dx: the standard shift moves the top row outward by 0.013 dx per call at
-  eps = 0.2 (0.012 dx on the perfect lattice); the paper's variant leaves |dr . n| <= 1e-19 m there;
-- Taylor transfer of linear fields with corrected gradients: exact to 1e-15 relative.
+- perfect lattice, full support: |rbar| <= 4.4e-18 m (dx = 0.01 m), |dr| <= 1e-16 dx: zero to round-off;
+- one particle displaced by d, |d| = 0.1 dx: rbar = -(0.3044 to 0.3054) d depending on the direction, so
+  dr = -0.030 d at eps = 0.1 and -0.061 d at eps = 0.2 (|dr| = 0.003-0.006 dx), antiparallel to d within
+  1.5e-3 rad;
+- lattice jittered by +-0.45 dx: |rbar| <= 0.345 h, |dr| <= 0.069 h at eps = 0.2, under the cap 0.2 h; at eps = 2
+  the cap is active for 161 of 256 particles, |dr| = 0.2 h to round-off, the direction kept;
+- tank with a free top, eps = 0.2: the standard shift moves every top-row particle outward by 0.044 dx per call
+  (0.040-0.047 dx with a 0.05 dx jitter), the near-surface row by 0.0013-0.0018 dx; the paper's variant leaves
+  |dr . n| <= 1.3e-19 m on both rows;
+- Taylor transfer of linear fields with corrected gradients, shifts up to 0.16 dx: exact to 3.4e-16 relative;
+- SPS viscosity of a shear: exact to round-off, also from the lattice velocity gradient (1.1e-15 relative).
 """
 import numpy as np
 import pytest
@@ -126,6 +129,9 @@ def test_shift_is_capped_for_large_disorder():
     cross = dr[:, 0] * rbar[:, 1] - dr[:, 1] * rbar[:, 0]
     assert np.abs(cross).max() < 1e-14 * (s * np.linalg.norm(rbar, axis=1)).max()
     assert (np.einsum("ij,ij->i", dr, rbar) >= 0).all()
+    for bad in (0.0, -0.1, np.inf):
+        with pytest.raises(ValueError):
+            base_shift(rbar, H, bad)
 
 
 @pytest.mark.parametrize("jitter", [0.0, 0.05])
@@ -144,8 +150,8 @@ def test_free_surface_variant_removes_normal_shift(jitter):
     fs = free_surface_shift(std, cls, normal)
     out_std = np.einsum("ij,ij->i", std, normal)
     out_fs = np.einsum("ij,ij->i", fs, normal)
-    # the standard shift pushes every particle of the top row out of the fluid (measured ~0.012 dx per call)
-    assert (out_std[top] > 0.005 * DX).all()
+    # the standard shift pushes every particle of the top row out of the fluid (measured >= 0.040 dx per call)
+    assert (out_std[top] > 0.02 * DX).all()
     assert np.abs(out_fs[surface]).max() < 1e-12 * DX
     # the tangential part survives, interior particles are untouched
     tangent = np.column_stack([-normal[:, 1], normal[:, 0]])
