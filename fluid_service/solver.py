@@ -1,0 +1,218 @@
+"""ISPH fluid solver: one projection step (METHOD Eq. 15-19) over a fluid set and a fixed-wall set, with the
+shifting variants of METHOD section 3.
+
+WORK IN PROGRESS, not validated and not reachable from case files (the case loader rejects a [fluid] section).
+State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), measured:
+- wall_condition "extrapolation" (below) with the wall velocity in the divergence counts the wall's velocity
+  jump twice: the first step from rest gives 1.48 rho g (H - y); without the g term in the wall rows 0.50 (the
+  discrete divergence gives only half of the jump to the fluid rows; the other half falls on the wall rows).
+- wall_condition "laplacian" (Shao & Lo: wall rows are PPE rows with the wall's own divergence) gives 0.94 after
+  one step and 1.015 at the bottom after 20 steps, but the top two rows oscillate (row 1 at P = 0 falls at
+  0.065 m/s after 0.04 s) and without shifting the run diverges (t ~ 0.9 s). With the free-surface shifting
+  (eps 0.2) it stays bounded to 2 s with the bottom pressure at 1.014 ... 0.980 rho g H, but the largest speed
+  reaches 0.15-0.21 sqrt(gH) (target 0.01); "extrapolation" with shifting: bottom 1.08-1.14, speed 0.21.
+Next: the near-surface momentum balance (symmetric gradient with truncated support at P = 0 rows), and an
+extrapolation condition that does not double count (wall velocity in the divergence taken from the fluid).
+
+Wall pressure condition "extrapolation". Wall particles carry PPE rows of their own: the pressure of a wall particle is the
+kernel-weighted average of its fluid neighbours' pressures plus the hydrostatic-type increment that the
+momentum equation requires along the wall normal (after Adami et al. 2012),
+    P_w - sum_f w_wf P_f = rho sum_f w_wf (g - a_w) . (r_w - r_f),   w_wf = W_wf / sum_f W_wf,
+solved together with the fluid rows. This is the discrete Neumann condition dP/dn = rho (g - a_w) . n, which a
+fluid at rest against a wall satisfies exactly, and it lets the wall push back by just the pressure the fluid
+next to it has, so fluid particles cannot penetrate. Wall particles with no fluid neighbour get P = 0 (no fluid
+particle sees them).
+"""
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+from sphcore.kernel import SUPPORT, w
+from sphcore.neighbours import neighbour_lists
+
+from . import operators as op
+from .free_surface import ppe_weights
+from .ppe import PressureSolver, build_matrix
+
+
+@dataclass
+class FluidModel:
+    density: float
+    viscosity: float          # kinematic nu [m^2/s]
+    gravity: tuple
+    h: float
+    cfl: float = 0.25
+    dt_max: float = 1e-3
+    ppe_method: str = "amg"
+    ppe_rtol: float = 1e-8
+    wall_condition: str = "laplacian"   # "laplacian" (Shao & Lo) or "extrapolation" (Adami-type rows)
+    shifting: str = "free_surface"      # "none", "standard", "free_surface"
+    shifting_eps: float = 0.2
+
+
+@nb.njit(cache=True, parallel=True)
+def _wall_rows(pos_w, pos_f, offsets, nbrs, h, gx, gy, rows, cols, vals, rhs, rho):
+    """Off-diagonal entries -w_wf and the right-hand side of the wall rows (see module docstring)."""
+    nw = offsets.shape[0] - 1
+    for a in nb.prange(nw):
+        total = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            b = nbrs[k]
+            dx = pos_w[a, 0] - pos_f[b, 0]
+            dy = pos_w[a, 1] - pos_f[b, 1]
+            total += w(math.sqrt(dx * dx + dy * dy), h)
+        s = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            b = nbrs[k]
+            dx = pos_w[a, 0] - pos_f[b, 0]
+            dy = pos_w[a, 1] - pos_f[b, 1]
+            wt = w(math.sqrt(dx * dx + dy * dy), h) / total if total > 0.0 else 0.0
+            rows[k] = a
+            cols[k] = b
+            vals[k] = -wt
+            s += wt * (gx * dx + gy * dy)
+        rhs[a] = rho * s
+
+
+class FluidSolver:
+    def __init__(self, x, v, vol, wall_x, model: FluidModel):
+        self.x = np.ascontiguousarray(x, dtype=np.float64)
+        self.v = np.ascontiguousarray(v, dtype=np.float64)
+        self.vol = np.ascontiguousarray(vol, dtype=np.float64)
+        self.p = np.zeros(len(x))
+        self.wall_x = np.ascontiguousarray(wall_x, dtype=np.float64)
+        self.wall_v = np.zeros_like(self.wall_x)
+        self.wall_vol = np.full(len(wall_x), float(vol.mean()))
+        self.wall_p = np.zeros(len(wall_x))
+        self.model = model
+        self.ppe = PressureSolver(method=model.ppe_method, rtol=model.ppe_rtol)
+        self.t = 0.0
+        self.steps = 0
+        self.last = {}
+
+    def _shift(self, x, v, p, p_w, radius):
+        from .free_surface import classify, surface_normals
+        from .shifting import free_surface_shift, standard_shift, taylor_correct
+        h = self.model.h
+        ff = neighbour_lists(x, radius)
+        fw = neighbour_lists(x, radius, self.wall_x)
+        rbar = np.zeros_like(x)
+        op.mean_relative_position(x, x, self.vol, *ff, h, rbar)
+        op.mean_relative_position(x, self.wall_x, self.wall_vol, *fw, h, rbar)
+        nn = np.diff(ff[0]) + np.diff(fw[0])
+        dr = standard_shift(rbar, nn, h, self.model.shifting_eps)
+        if self.model.shifting == "free_surface":
+            div_r = np.zeros(len(x))
+            op.position_divergence(x, x, self.vol, *ff, h, div_r)
+            op.position_divergence(x, self.wall_x, self.wall_vol, *fw, h, div_r)
+            gpsi = np.zeros_like(x)
+            op.kernel_gradient_sum(x, x, self.vol, *ff, h, gpsi)
+            op.kernel_gradient_sum(x, self.wall_x, self.wall_vol, *fw, h, gpsi)
+            cls, normal = classify(div_r, nn, x, surface_normals(gpsi), h)
+            dr = free_surface_shift(dr, cls, normal)
+        M = np.zeros((len(x), 2, 2))
+        op.moment_matrix(x, x, self.vol, *ff, h, M)
+        op.moment_matrix(x, self.wall_x, self.wall_vol, *fw, h, M)
+        L, _ = op.invert_moments(M)
+        gp = np.zeros_like(x)
+        op.scalar_gradient(x, p, L, x, p, self.vol, *ff, h, gp)
+        op.scalar_gradient(x, p, L, self.wall_x, p_w, self.wall_vol, *fw, h, gp)
+        gu = np.zeros((len(x), 2, 2))
+        op.velocity_gradient(x, v, L, x, v, self.vol, *ff, h, gu)
+        op.velocity_gradient(x, v, L, self.wall_x, self.wall_v, self.wall_vol, *fw, h, gu)
+        p2, v2 = taylor_correct(dr, gp, gu, p, v)
+        return x + dr, v2, p2
+
+    def time_step(self) -> float:
+        m = self.model
+        vmax = float(np.sqrt((self.v ** 2).sum(axis=1)).max()) if len(self.v) else 0.0
+        g = math.hypot(*m.gravity)
+        dt = m.dt_max
+        if vmax > 0:
+            dt = min(dt, m.cfl * m.h / vmax)
+        if m.viscosity > 0:
+            dt = min(dt, 0.125 * m.h * m.h / m.viscosity)
+        if g > 0:
+            dt = min(dt, 0.25 * math.sqrt(m.h / g))
+        return dt
+
+    def step(self, dt: float) -> dict:
+        m = self.model
+        h, rho = m.h, m.density
+        radius = SUPPORT * h
+        xs = self.x + dt * self.v                                                  # Eq. 15
+        ff = neighbour_lists(xs, radius)
+        fw = neighbour_lists(xs, radius, self.wall_x)
+        # kernel-gradient correction over fluid and wall neighbours (Eq. 13-14)
+        M = np.zeros((len(xs), 2, 2))
+        op.moment_matrix(xs, xs, self.vol, *ff, h, M)
+        op.moment_matrix(xs, self.wall_x, self.wall_vol, *fw, h, M)
+        L, _ = op.invert_moments(M)
+        # intermediate velocity, Eq. 16
+        acc = np.zeros_like(self.v)
+        nu = np.full(len(xs), m.viscosity)
+        rho_f = np.full(len(xs), rho)
+        if m.viscosity > 0:
+            op.viscous_morris(xs, self.v, rho_f, nu, xs, self.v, rho_f, nu, self.vol, *ff, h, acc)
+            op.viscous_morris(xs, self.v, rho_f, nu, self.wall_x, self.wall_v, np.full(len(self.wall_x), rho),
+                              np.full(len(self.wall_x), m.viscosity), self.wall_vol, *fw, h, acc)
+        u_star = self.v + dt * (acc + np.asarray(m.gravity))
+        # free surface: div r over all neighbours, PPE weights (Eq. 20-21)
+        div_r = np.zeros(len(xs))
+        op.position_divergence(xs, xs, self.vol, *ff, h, div_r)
+        op.position_divergence(xs, self.wall_x, self.wall_vol, *fw, h, div_r)
+        alpha = ppe_weights(div_r)
+        div_u = np.zeros(len(xs))
+        op.divergence(xs, u_star, L, xs, u_star, self.vol, *ff, h, div_u)
+        op.divergence(xs, u_star, L, self.wall_x, self.wall_v, self.wall_vol, *fw, h, div_u)
+        nf, nw = len(xs), len(self.wall_x)
+        # PPE (Eq. 17): fluid rows from the Laplacian, wall rows from the wall condition
+        if m.wall_condition == "laplacian":
+            wf = neighbour_lists(self.wall_x, radius, xs)
+            ww = neighbour_lists(self.wall_x, radius)
+            A = build_matrix([(0, 0, *ff), (0, 1, *fw), (1, 0, *wf), (1, 1, *ww)], [xs, self.wall_x],
+                             [self.vol, self.wall_vol], h, alpha=np.concatenate([alpha, np.ones(nw)]))
+            Mw = np.zeros((nw, 2, 2))
+            op.moment_matrix(self.wall_x, xs, self.vol, *wf, h, Mw)
+            op.moment_matrix(self.wall_x, self.wall_x, self.wall_vol, *ww, h, Mw)
+            Lw = np.broadcast_to(np.eye(2), (nw, 2, 2)).copy()
+            div_w = np.zeros(nw)
+            op.divergence(self.wall_x, self.wall_v, Lw, xs, u_star, self.vol, *wf, h, div_w)
+            b = np.concatenate([-alpha * rho * div_u / dt, -rho * div_w / dt])
+        else:
+            A = build_matrix([(0, 0, *ff), (0, 1, *fw)], [xs, self.wall_x], [self.vol, self.wall_vol], h,
+                             alpha=np.concatenate([alpha, np.ones(nw)]))
+            A_f = A[:nf]
+            wf_off, wf_nbr = neighbour_lists(self.wall_x, radius, xs)
+            rows = np.empty(len(wf_nbr), dtype=np.int64)
+            cols = np.empty(len(wf_nbr), dtype=np.int64)
+            vals = np.empty(len(wf_nbr))
+            b_w = np.zeros(nw)
+            _wall_rows(self.wall_x, xs, wf_off, wf_nbr, h, m.gravity[0], m.gravity[1], rows, cols, vals,
+                       b_w, rho)
+            scale = float(A_f.diagonal().mean())  # wall rows scaled like fluid rows, for the preconditioner
+            W = sp.coo_matrix((scale * vals, (rows, cols)), shape=(nw, nf + nw)).tocsr() + \
+                sp.csr_matrix((np.full(nw, scale), (np.arange(nw), nf + np.arange(nw))), shape=(nw, nf + nw))
+            A = sp.vstack([A_f, W]).tocsr()
+            b = np.concatenate([-alpha * rho * div_u / dt, scale * b_w])
+        P, info = self.ppe.solve(A, b, np.concatenate([self.p, self.wall_p]))
+        p_f, p_w = P[:nf], P[nf:]
+        # projection, Eq. 18
+        grad_p = np.zeros_like(self.v)
+        op.pressure_gradient(xs, p_f, xs, p_f, self.vol, *ff, h, grad_p)
+        op.pressure_gradient(xs, p_f, self.wall_x, p_w, self.wall_vol, *fw, h, grad_p)
+        v_new = u_star - dt * grad_p / rho
+        x_new = self.x + 0.5 * dt * (self.v + v_new)                               # Eq. 19
+        if m.shifting != "none":
+            x_new, v_new, p_f = self._shift(x_new, v_new, p_f, p_w, radius)
+        self.x = x_new
+        self.v = v_new
+        self.p, self.wall_p = p_f, p_w
+        self.t += dt
+        self.steps += 1
+        self.last = {"ppe_iterations": info["iterations"], "ppe_residual": info["residual"], "dt": dt,
+                     "surface_rows": int((alpha < 1).sum())}
+        return self.last
