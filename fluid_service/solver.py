@@ -11,8 +11,15 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   0.065 m/s after 0.04 s) and without shifting the run diverges (t ~ 0.9 s). With the free-surface shifting
   (eps 0.2) it stays bounded to 2 s with the bottom pressure at 1.014 ... 0.980 rho g H, but the largest speed
   reaches 0.15-0.21 sqrt(gH) (target 0.01); "extrapolation" with shifting: bottom 1.08-1.14, speed 0.21.
-Next: the near-surface momentum balance (symmetric gradient with truncated support at P = 0 rows), and an
-extrapolation condition that does not double count (wall velocity in the divergence taken from the fluid).
+- "extrapolation" with the wall taking the fluid's Shepard-averaged u* in the divergence (no double count, as
+  now coded) and free-surface shifting: bottom 0.975 rho g H at 1 s, median speed 0.0037 sqrt(gH), but the
+  particles where the free surface meets the side walls reach 0.17 sqrt(gH): the wall particles above the
+  waterline extrapolate a negative (suction) pressure. Clipping the hydrostatic increment to positive values
+  made it worse (side walls then push the fluid away: 0.8 sqrt(gH)).
+- The corrected symmetric pressure gradient (L_a applied, `corrected_pressure_gradient`) gives the surface row
+  the full hydrostatic gradient (uncorrected it sees half of it and falls at g/2 in the first step).
+Next: a wall condition for the wall particles above the waterline (e.g. free-surface weighting of wall rows
+from their fluid coverage), then the hydrostatic targets, then the dam break.
 
 Wall pressure condition "extrapolation". Wall particles carry PPE rows of their own: the pressure of a wall particle is the
 kernel-weighted average of its fluid neighbours' pressures plus the hydrostatic-type increment that the
@@ -48,9 +55,10 @@ class FluidModel:
     dt_max: float = 1e-3
     ppe_method: str = "amg"
     ppe_rtol: float = 1e-8
-    wall_condition: str = "laplacian"   # "laplacian" (Shao & Lo) or "extrapolation" (Adami-type rows)
+    wall_condition: str = "extrapolation"   # "extrapolation" (Adami-type rows) or "laplacian" (Shao & Lo)
     shifting: str = "free_surface"      # "none", "standard", "free_surface"
     shifting_eps: float = 0.2
+    corrected_pressure_gradient: bool = True
 
 
 @nb.njit(cache=True, parallel=True)
@@ -75,6 +83,26 @@ def _wall_rows(pos_w, pos_f, offsets, nbrs, h, gx, gy, rows, cols, vals, rhs, rh
             vals[k] = -wt
             s += wt * (gx * dx + gy * dy)
         rhs[a] = rho * s
+
+
+@nb.njit(cache=True, parallel=True)
+def _shepard(pos_a, pos_b, f_b, offsets, nbrs, h):
+    n = offsets.shape[0] - 1
+    out = np.zeros((n, f_b.shape[1]))
+    for a in nb.prange(n):
+        total = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            b = nbrs[k]
+            dx = pos_a[a, 0] - pos_b[b, 0]
+            dy = pos_a[a, 1] - pos_b[b, 1]
+            wt = w(math.sqrt(dx * dx + dy * dy), h)
+            total += wt
+            for d in range(f_b.shape[1]):
+                out[a, d] += wt * f_b[b, d]
+        if total > 0.0:
+            for d in range(f_b.shape[1]):
+                out[a, d] /= total
+    return out
 
 
 class FluidSolver:
@@ -167,7 +195,12 @@ class FluidSolver:
         alpha = ppe_weights(div_r)
         div_u = np.zeros(len(xs))
         op.divergence(xs, u_star, L, xs, u_star, self.vol, *ff, h, div_u)
-        op.divergence(xs, u_star, L, self.wall_x, self.wall_v, self.wall_vol, *fw, h, div_u)
+        wall_u = self.wall_v
+        if m.wall_condition == "extrapolation":
+            # the wall rows carry the normal-momentum condition; the fluid rows must not see the wall's velocity
+            # jump a second time, so the wall takes the fluid's intermediate velocity here
+            wall_u = _shepard(self.wall_x, xs, u_star, *neighbour_lists(self.wall_x, radius, xs), h)
+        op.divergence(xs, u_star, L, self.wall_x, wall_u, self.wall_vol, *fw, h, div_u)
         nf, nw = len(xs), len(self.wall_x)
         # PPE (Eq. 17): fluid rows from the Laplacian, wall rows from the wall condition
         if m.wall_condition == "laplacian":
@@ -204,6 +237,8 @@ class FluidSolver:
         grad_p = np.zeros_like(self.v)
         op.pressure_gradient(xs, p_f, xs, p_f, self.vol, *ff, h, grad_p)
         op.pressure_gradient(xs, p_f, self.wall_x, p_w, self.wall_vol, *fw, h, grad_p)
+        if m.corrected_pressure_gradient:
+            grad_p = np.einsum("nij,nj->ni", L, grad_p)
         v_new = u_star - dt * grad_p / rho
         x_new = self.x + 0.5 * dt * (self.v + v_new)                               # Eq. 19
         if m.shifting != "none":
