@@ -14,7 +14,7 @@ correction (Eq. 13-14) as a (n, 2, 2) array; pass identity matrices for the unco
 import numba as nb
 import numpy as np
 
-from sphcore.correction import invert_or_identity
+from sphcore.correction import invert_moments  # noqa: F401  (part of this module's API: moments, then inversion)
 from sphcore.kernel import grad_w, w
 
 # Regulariser of the 1/r_ab^2 in the Laplacian forms (Eq. 11-12), as a fraction of h.
@@ -49,24 +49,6 @@ def moment_matrix(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
         out[a, 0, 1] += m01
         out[a, 1, 0] += m10
         out[a, 1, 1] += m11
-
-
-@nb.njit(cache=True, parallel=True)
-def invert_moments(M):
-    """L_a = M_a^-1 for every particle, the identity where M_a is near-singular (splash, thin filaments).
-
-    Returns (L (n,2,2), ok (n,) bool); ok is False where the identity fallback was taken."""
-    n = M.shape[0]
-    L = np.empty((n, 2, 2))
-    ok = np.empty(n, dtype=np.bool_)
-    for a in nb.prange(n):
-        i00, i01, i10, i11, good = invert_or_identity(M[a, 0, 0], M[a, 0, 1], M[a, 1, 0], M[a, 1, 1])
-        L[a, 0, 0] = i00
-        L[a, 0, 1] = i01
-        L[a, 1, 0] = i10
-        L[a, 1, 1] = i11
-        ok[a] = good
-    return L, ok
 
 
 @nb.njit(cache=True, inline="always")

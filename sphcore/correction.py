@@ -29,34 +29,41 @@ def invert_or_identity(m00, m01, m10, m11):
 
 
 @nb.njit(cache=True, parallel=True)
+def invert_moments(M):
+    """L_a = M_a^-1 for every particle, the identity where M_a is near-singular (splash, thin filaments).
+
+    Returns (L (n,2,2), ok (n,) bool); ok is False where the identity fallback was taken."""
+    n = M.shape[0]
+    L = np.empty((n, 2, 2))
+    ok = np.empty(n, dtype=np.bool_)
+    for a in nb.prange(n):
+        i00, i01, i10, i11, good = invert_or_identity(M[a, 0, 0], M[a, 0, 1], M[a, 1, 0], M[a, 1, 1])
+        L[a, 0, 0] = i00
+        L[a, 0, 1] = i01
+        L[a, 1, 0] = i10
+        L[a, 1, 1] = i11
+        ok[a] = good
+    return L, ok
+
+
+@nb.njit(cache=True, parallel=True)
 def correction_matrices(pos_a, pos_b, vol_b, offsets, neighbours, gradw):
     """Correction matrix per query particle from a CSR neighbour list into source set b.
 
     gradw[k] is grad_a W for pair k. Returns (L (n,2,2), corrected (n,) bool).
     """
     n = offsets.shape[0] - 1
-    out = np.empty((n, 2, 2))
-    ok = np.empty(n, dtype=np.bool_)
+    M = np.zeros((n, 2, 2))
     for a in nb.prange(n):
-        m00 = 0.0
-        m01 = 0.0
-        m10 = 0.0
-        m11 = 0.0
         for k in range(offsets[a], offsets[a + 1]):
             b = neighbours[k]
             rx = vol_b[b] * (pos_b[b, 0] - pos_a[a, 0])
             ry = vol_b[b] * (pos_b[b, 1] - pos_a[a, 1])
-            m00 += gradw[k, 0] * rx
-            m01 += gradw[k, 0] * ry
-            m10 += gradw[k, 1] * rx
-            m11 += gradw[k, 1] * ry
-        i00, i01, i10, i11, good = invert_or_identity(m00, m01, m10, m11)
-        out[a, 0, 0] = i00
-        out[a, 0, 1] = i01
-        out[a, 1, 0] = i10
-        out[a, 1, 1] = i11
-        ok[a] = good
-    return out, ok
+            M[a, 0, 0] += gradw[k, 0] * rx
+            M[a, 0, 1] += gradw[k, 0] * ry
+            M[a, 1, 0] += gradw[k, 1] * rx
+            M[a, 1, 1] += gradw[k, 1] * ry
+    return invert_moments(M)
 
 
 @nb.njit(cache=True, parallel=True)
