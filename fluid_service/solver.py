@@ -18,8 +18,11 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   made it worse (side walls then push the fluid away: 0.8 sqrt(gH)).
 - The corrected symmetric pressure gradient (L_a applied, `corrected_pressure_gradient`) gives the surface row
   the full hydrostatic gradient (uncorrected it sees half of it and falls at g/2 in the first step).
-Next: a wall condition for the wall particles above the waterline (e.g. free-surface weighting of wall rows
-from their fluid coverage), then the hydrostatic targets, then the dam break.
+  Also tried and rejected: an active set setting dry wall rows (P_w < 0) to P_w = 0 (fluid leaks through the
+  side walls within 1 s); weighting each wall row by the Shepard mean of its fluid neighbours' alpha (median
+  speed 0.005, largest 0.12 sqrt(gH) at 1 s with shifting; without shifting the PPE fails at 0.3 s).
+Next: a wall condition for the wall particles above the waterline, then the hydrostatic targets (bottom
+pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
 
 Wall pressure condition "extrapolation". Wall particles carry PPE rows of their own: the pressure of a wall particle is the
 kernel-weighted average of its fluid neighbours' pressures plus the hydrostatic-type increment that the
