@@ -21,8 +21,12 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   Also tried and rejected: an active set setting dry wall rows (P_w < 0) to P_w = 0 (fluid leaks through the
   side walls within 1 s); weighting each wall row by the Shepard mean of its fluid neighbours' alpha (median
   speed 0.005, largest 0.12 sqrt(gH) at 1 s with shifting; without shifting the PPE fails at 0.3 s).
-Next: a wall condition for the wall particles above the waterline, then the hydrostatic targets (bottom
-pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
+- Diagnosis of the corner speeds: in the tank at rest the top-row fluid particle next to a side wall has
+  div r = 1.486 over fluid and wall neighbours (the wall above the waterline fills its kernel), so alpha = 0.39
+  instead of 0: it keeps a pressure while its row neighbours are at P = 0, and the wall particles above it feed
+  pressure into it. Free-surface detection next to walls must not count the dry wall.
+Next: free-surface detection and a wall condition that ignore the dry wall above the waterline, then the
+hydrostatic targets (bottom pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
 
 Wall pressure condition "extrapolation". Wall particles carry PPE rows of their own: the pressure of a wall particle is the
 kernel-weighted average of its fluid neighbours' pressures plus the hydrostatic-type increment that the
