@@ -24,7 +24,12 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
 - Diagnosis of the corner speeds: in the tank at rest the top-row fluid particle next to a side wall has
   div r = 1.486 over fluid and wall neighbours (the wall above the waterline fills its kernel), so alpha = 0.39
   instead of 0: it keeps a pressure while its row neighbours are at P = 0, and the wall particles above it feed
-  pressure into it. Free-surface detection next to walls must not count the dry wall.
+  pressure into it. Free-surface detection next to walls must not count the dry wall. Tried: counting only wall
+  particles that some fluid neighbour reaches (at or above them against gravity) in div r and grad psi, with or
+  without P = 0 rows for the dry wall: the corner particles then have alpha = 0 and, since the extrapolation
+  mode hides the wall's velocity jump from the divergence, nothing stops them: they leak through the side walls
+  within 1 s. The wall condition needs the wall's own normal velocity in the divergence (tangential part from
+  the fluid) to keep no-penetration while not double counting.
 Next: free-surface detection and a wall condition that ignore the dry wall above the waterline, then the
 hydrostatic targets (bottom pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
 
