@@ -29,7 +29,8 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   without P = 0 rows for the dry wall: the corner particles then have alpha = 0 and, since the extrapolation
   mode hides the wall's velocity jump from the divergence, nothing stops them: they leak through the side walls
   within 1 s. The wall condition needs the wall's own normal velocity in the divergence (tangential part from
-  the fluid) to keep no-penetration while not double counting.
+  the fluid) to keep no-penetration while not double counting. The same dry-wall treatment (wet-only div r,
+  P = 0 on dry wall rows) in the "laplacian" mode leaks as well (fluid falls out through the top corners).
 Next: free-surface detection and a wall condition that ignore the dry wall above the waterline, then the
 hydrostatic targets (bottom pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
 
