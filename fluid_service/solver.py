@@ -31,6 +31,9 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   within 1 s. The wall condition needs the wall's own normal velocity in the divergence (tangential part from
   the fluid) to keep no-penetration while not double counting. The same dry-wall treatment (wet-only div r,
   P = 0 on dry wall rows) in the "laplacian" mode leaks as well (fluid falls out through the top corners).
+  Keeping the dry wall's Laplacian rows but without their divergence source (`dry_wall`: the dry wall's
+  pressure is then the harmonic continuation of its neighbours', never a suction) does not leak: at 1 s median
+  speed 0.009, 99th percentile 0.07, largest 0.15-0.19 sqrt(gH), with or without `dry_wall_detection`.
 Next: free-surface detection and a wall condition that ignore the dry wall above the waterline, then the
 hydrostatic targets (bottom pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
 
@@ -72,6 +75,8 @@ class FluidModel:
     shifting: str = "free_surface"      # "none", "standard", "free_surface"
     shifting_eps: float = 0.2
     corrected_pressure_gradient: bool = True
+    dry_wall: bool = False             # "laplacian" mode: no divergence source on the dry wall (see docstring)
+    dry_wall_detection: bool = False   # count only the wet wall in div r
 
 
 @nb.njit(cache=True, parallel=True)
@@ -167,6 +172,20 @@ class FluidSolver:
         p2, v2 = taylor_correct(dr, gp, gu, p, v)
         return x + dr, v2, p2
 
+    def _wet(self, x, radius):
+        """1 for wall particles the fluid reaches (some fluid neighbour at or above them, against gravity), 0 for
+        the dry wall above the waterline."""
+        g = np.asarray(self.model.gravity, dtype=np.float64)
+        if not g.any():
+            return np.ones(len(self.wall_x))
+        up = -g / np.linalg.norm(g)
+        offsets, nbrs = neighbour_lists(self.wall_x, radius, x)
+        height = (x[nbrs] - np.repeat(self.wall_x, np.diff(offsets), axis=0)) @ up
+        first = np.repeat(np.arange(len(self.wall_x)), np.diff(offsets))
+        reach = np.full(len(self.wall_x), -np.inf)
+        np.maximum.at(reach, first, height)
+        return (reach >= -1e-9 * self.model.h).astype(np.float64)
+
     def time_step(self) -> float:
         m = self.model
         vmax = float(np.sqrt((self.v ** 2).sum(axis=1)).max()) if len(self.v) else 0.0
@@ -204,7 +223,8 @@ class FluidSolver:
         # free surface: div r over all neighbours, PPE weights (Eq. 20-21)
         div_r = np.zeros(len(xs))
         op.position_divergence(xs, xs, self.vol, *ff, h, div_r)
-        op.position_divergence(xs, self.wall_x, self.wall_vol, *fw, h, div_r)
+        wet = self._wet(xs, radius) if m.dry_wall else np.ones(len(self.wall_x))
+        op.position_divergence(xs, self.wall_x, self.wall_vol * (wet if m.dry_wall_detection else 1.0), *fw, h, div_r)
         alpha = ppe_weights(div_r)
         div_u = np.zeros(len(xs))
         op.divergence(xs, u_star, L, xs, u_star, self.vol, *ff, h, div_u)
@@ -227,7 +247,7 @@ class FluidSolver:
             Lw = np.broadcast_to(np.eye(2), (nw, 2, 2)).copy()
             div_w = np.zeros(nw)
             op.divergence(self.wall_x, self.wall_v, Lw, xs, u_star, self.vol, *wf, h, div_w)
-            b = np.concatenate([-alpha * rho * div_u / dt, -rho * div_w / dt])
+            b = np.concatenate([-alpha * rho * div_u / dt, -wet * rho * div_w / dt])
         else:
             A = build_matrix([(0, 0, *ff), (0, 1, *fw)], [xs, self.wall_x], [self.vol, self.wall_vol], h,
                              alpha=np.concatenate([alpha, np.ones(nw)]))
