@@ -34,8 +34,15 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   Keeping the dry wall's Laplacian rows but without their divergence source (`dry_wall`: the dry wall's
   pressure is then the harmonic continuation of its neighbours', never a suction) does not leak: at 1 s median
   speed 0.009, 99th percentile 0.07, largest 0.15-0.19 sqrt(gH), with or without `dry_wall_detection`.
-Next: free-surface detection and a wall condition that ignore the dry wall above the waterline, then the
-hydrostatic targets (bottom pressure within 1 %, speeds below 0.01 sqrt(gH), no splash), then the dam break.
+- Found: the corner speeds come from the symmetric pressure gradient (Eq. 8). Where the kernel is truncated (the
+  surface row at the wall) its P_a sum_b V_b gradW_ab term does not vanish and pushes the particle away from the
+  wall. The corrected difference form sum_b V_b (P_b - P_a) L_a gradW_ab (`pressure_gradient = "difference"`,
+  now the default; exact for linear pressure fields, pairwise momentum conservation given up) with the
+  "extrapolation" walls and free-surface shifting gives over 2 s: largest speed 0.009-0.013 sqrt(gH) (median
+  0.0005), bottom pressure 0.982 -> 1.017 rho g (H - y) with H the initial depth, while the surface row rises
+  by about 0.9 dx (volume drift to look at). With the "laplacian" walls it does not help (0.2 sqrt(gH)).
+Next: the surface rise (volume drift), then the hydrostatic targets (bottom pressure within 1 %, speeds below
+0.01 sqrt(gH), no splash), a [fluid] case schema, then the dam break.
 
 Wall pressure condition "extrapolation". Wall particles carry PPE rows of their own: the pressure of a wall particle is the
 kernel-weighted average of its fluid neighbours' pressures plus the hydrostatic-type increment that the
@@ -75,6 +82,7 @@ class FluidModel:
     shifting: str = "free_surface"      # "none", "standard", "free_surface"
     shifting_eps: float = 0.2
     corrected_pressure_gradient: bool = True
+    pressure_gradient: str = "difference"  # "difference" (Eq. 7 form, corrected) or "symmetric" (Eq. 8)
     dry_wall: bool = False             # "laplacian" mode: no divergence source on the dry wall (see docstring)
     dry_wall_detection: bool = False   # count only the wet wall in div r
 
@@ -268,10 +276,14 @@ class FluidSolver:
         p_f, p_w = P[:nf], P[nf:]
         # projection, Eq. 18
         grad_p = np.zeros_like(self.v)
-        op.pressure_gradient(xs, p_f, xs, p_f, self.vol, *ff, h, grad_p)
-        op.pressure_gradient(xs, p_f, self.wall_x, p_w, self.wall_vol, *fw, h, grad_p)
-        if m.corrected_pressure_gradient:
-            grad_p = np.einsum("nij,nj->ni", L, grad_p)
+        if m.pressure_gradient == "difference":
+            op.scalar_gradient(xs, p_f, L, xs, p_f, self.vol, *ff, h, grad_p)
+            op.scalar_gradient(xs, p_f, L, self.wall_x, p_w, self.wall_vol, *fw, h, grad_p)
+        else:
+            op.pressure_gradient(xs, p_f, xs, p_f, self.vol, *ff, h, grad_p)
+            op.pressure_gradient(xs, p_f, self.wall_x, p_w, self.wall_vol, *fw, h, grad_p)
+            if m.corrected_pressure_gradient:
+                grad_p = np.einsum("nij,nj->ni", L, grad_p)
         v_new = u_star - dt * grad_p / rho
         x_new = self.x + 0.5 * dt * (self.v + v_new)                               # Eq. 19
         if m.shifting != "none":
