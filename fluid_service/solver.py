@@ -41,6 +41,9 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   "extrapolation" walls and free-surface shifting gives over 2 s: largest speed 0.009-0.013 sqrt(gH) (median
   0.0005), bottom pressure 0.982 -> 1.017 rho g (H - y) with H the initial depth, while the surface row rises
   by about 0.9 dx (volume drift to look at). With the "laplacian" walls it does not help (0.2 sqrt(gH)).
+  The surface row is 0.32 dx above its start at 1 s. With `shifting = "standard"` the same run stops: the PPE
+  finds a group of 15 rows with no free-surface (Dirichlet) row, i.e. particles pushed off the surface formed a
+  cluster whose pressure level is undetermined; such clusters need their own anchoring (or splash handling).
 Next: the surface rise (volume drift), then the hydrostatic targets (bottom pressure within 1 %, speeds below
 0.01 sqrt(gH), no splash), a [fluid] case schema, then the dam break.
 
