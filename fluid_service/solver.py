@@ -44,6 +44,10 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   The surface row is 0.32 dx above its start at 1 s. With `shifting = "standard"` the same run stops: the PPE
   finds a group of 15 rows with no free-surface (Dirichlet) row, i.e. particles pushed off the surface formed a
   cluster whose pressure level is undetermined; such clusters need their own anchoring (or splash handling).
+  Taking near-surface particles within 2h of a free-surface particle instead of METHOD's h lowers the rise at
+  1 s from 0.0064 m to 0.0040 m (99th-percentile speed 0.0088 -> 0.0057 sqrt(gH)): the rows between h and 2h
+  below the surface have truncated supports and their full shift pushes them up. Without shifting the run stops
+  at a detached PPE cluster (33 rows) before 1 s.
 Next: the surface rise (volume drift), then the hydrostatic targets (bottom pressure within 1 %, speeds below
 0.01 sqrt(gH), no splash), a [fluid] case schema, then the dam break.
 
