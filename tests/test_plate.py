@@ -80,3 +80,32 @@ def test_plate_resolution_study():
     assert period_err == sorted(period_err, reverse=True)
     assert period_err[-1] < 2.0 and amp_err[-1] < 2.0
     assert amp_err[-1] < amp_err[0]
+
+
+def test_interrupted_run_exits_130_and_keeps_its_output(tmp_path):
+    import signal
+    import time
+    out = tmp_path / "interrupted"
+    args = [sys.executable, "-m", "coupler.cli", "run", str(PLATE), "--out", str(out), "--quiet",
+            "--set", "numerics.dx=0.0025", "--set", "output.interval=0.002"]
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # wait until a few frames are on disk
+            rows = (out / "probes.csv").read_text().count("\n") if (out / "probes.csv").exists() else 0
+            if rows > 50:
+                break
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    run = json.loads((out / "run.json").read_text())
+    assert run["status"] == "interrupted"
+    data = np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1)
+    assert len(data) > 50
+    with h5py.File(out / "result.h5", "r") as f:
+        assert len(f["time"]) >= 2
