@@ -90,7 +90,9 @@ def cmd_run(args) -> int:
 
 
 def _print_validation(result: dict) -> None:
-    if result["kind"] == "oscillating_plate":
+    if "unavailable" in result:
+        print(f"  validation ({result['kind']}) not available: {result['unavailable']}")
+    elif result["kind"] == "oscillating_plate":
         m, r, e = result["measured"], result["reference"], result["error_percent"]
         print(f"  period t c0/L = {m['period_c0_over_L']:.3f} (reference {r['period_c0_over_L']:.3f}, "
               f"{e['period']:+.2f} %);  amplitude A/L = {m['amplitude_over_L']:.4f} "

@@ -36,6 +36,10 @@ def plate_continuum_periods(case: Case) -> dict:
             "continuum_fe_period_c0_over_L": cantilever_first_period(*args, nx=160, ny=16) * c0 / val.length}
 
 
+class ValidationUnavailable(ValueError):
+    """The run's data cannot give the compared quantity (e.g. shorter than half a period)."""
+
+
 def zero_crossings(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Times where y changes sign, linearly interpolated; the start (y = 0 at t = 0) is not counted."""
     s = np.sign(y)
@@ -49,7 +53,7 @@ def measure_plate(t: np.ndarray, y: np.ndarray) -> dict:
     peak |y|. Needs at least one crossing after the start."""
     crossings = zero_crossings(t, y)
     if crossings.size == 0:
-        raise ValueError("the probe never crosses zero: the run is shorter than half a period")
+        raise ValidationUnavailable("the probe never crosses zero: the run is shorter than half a period")
     if crossings.size == 1:
         period = 2.0 * crossings[0]
     else:
@@ -92,8 +96,12 @@ def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarr
     from matplotlib.figure import Figure
 
     case = Case.model_validate(run_info["case"])
-    result = plate_validation(case, columns, data)
-    ref, val = result["beam_theory"], case.validation
+    val = case.validation
+    try:
+        result = plate_validation(case, columns, data)
+    except ValidationUnavailable:
+        result = None
+    ref = plate_reference(case)
     t = data[:, columns.index("t")]
     y = data[:, columns.index(f"{val.probe}_y")]
     scale = ref["c0_m_s"] / val.length
@@ -103,11 +111,13 @@ def plot_plate(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarr
     ts = np.linspace(0.0, t[-1], 800)
     ax.plot(ts * scale, ref["amplitude_over_L"] * np.sin(ref["omega_rad_s"] * ts), "k--", lw=1.2,
             label=f"linear beam theory (period {ref['period_c0_over_L']:.2f}, A/L {ref['amplitude_over_L']:.4f})")
-    meas, target, err = result["measured"], result["reference"], result["error_percent"]
-    ax.plot(t * scale, y / val.length, "C0", lw=1.6,
-            label=f"TL-SPH: period {meas['period_c0_over_L']:.2f} ({err['period']:+.2f} % vs "
-                  f"{target['period_c0_over_L']:.2f}), A/L {meas['amplitude_over_L']:.4f} ({err['amplitude']:+.2f} % "
-                  f"vs {target['amplitude_over_L']:.3f})")
+    label = "TL-SPH (run too short to measure a period)"
+    if result is not None:
+        meas, target, err = result["measured"], result["reference"], result["error_percent"]
+        label = (f"TL-SPH: period {meas['period_c0_over_L']:.2f} ({err['period']:+.2f} % vs "
+                 f"{target['period_c0_over_L']:.2f}), A/L {meas['amplitude_over_L']:.4f} ({err['amplitude']:+.2f} % "
+                 f"vs {target['amplitude_over_L']:.3f})")
+    ax.plot(t * scale, y / val.length, "C0", lw=1.6, label=label)
     ax.set_xlabel("t c0 / L")
     ax.set_ylabel(f"{val.probe} vertical displacement / L")
     ax.set_title(f"Oscillating plate, dx = {case.numerics.dx:g} m "
@@ -127,6 +137,9 @@ VALIDATION_PLOTTERS.update({"oscillating_plate": plot_plate})
 def write_validation(out_dir: Path, case: Case, columns: list[str], data: np.ndarray) -> dict | None:
     if case.validation is None:
         return None
-    result = VALIDATORS[case.validation.kind](case, columns, data)
+    try:
+        result = VALIDATORS[case.validation.kind](case, columns, data)
+    except ValidationUnavailable as e:
+        result = {"kind": case.validation.kind, "unavailable": str(e)}
     (Path(out_dir) / "validation.json").write_text(json.dumps(result, indent=2))
     return result

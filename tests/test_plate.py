@@ -109,3 +109,21 @@ def test_interrupted_run_exits_130_and_keeps_its_output(tmp_path):
     assert len(data) > 50
     with h5py.File(out / "result.h5", "r") as f:
         assert len(f["time"]) >= 2
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_progress_lines_and_quiet(tmp_path, quiet):
+    args = [sys.executable, "-m", "coupler.cli", "run", str(PLATE), "--out", str(tmp_path / "p"),
+            "--set", "numerics.dx=0.005", "--set", "case.end_time=0.1", "--set", "output.progress_interval=0.05"]
+    if quiet:
+        args.append("--quiet")
+    result = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert result.returncode == 0, result.stderr
+    # 0.1 s is shorter than half a period: the run succeeds and says why there is no period to compare
+    assert "validation (oscillating_plate) not available: the probe never crosses zero" in result.stdout
+    assert (tmp_path / "p" / "plate_tip.png").exists()
+    progress = [line for line in result.stderr.splitlines() if "steps/s" in line]
+    if quiet:
+        assert progress == []
+    else:
+        assert progress and "t = 0.1 / 0.1 s (100.0 %)" in progress[-1] and "left" in progress[-1]
