@@ -49,7 +49,9 @@ import math
 import os
 import platform
 import secrets
+import signal
 import struct
+import threading
 import time
 import xml.etree.ElementTree as ET
 import zlib
@@ -59,6 +61,29 @@ from typing import Any
 
 import h5py
 import numpy as np
+
+
+def _uninterrupted(method):
+    """Defer Ctrl-C (SIGINT) until the wrapped write is complete.
+
+    A KeyboardInterrupt raised inside h5py's file callbacks leaves the HDF5 library with a closed file under
+    it and the process can crash at exit; the frame being written is short, so the interrupt waits for it and
+    is raised right after, with every file consistent."""
+    def wrapper(self, *args, **kwargs):
+        if threading.current_thread() is not threading.main_thread():
+            return method(self, *args, **kwargs)
+        pending = []
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+        try:
+            result = method(self, *args, **kwargs)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        if pending:
+            raise KeyboardInterrupt
+        return result
+    wrapper.__name__ = method.__name__
+    wrapper.__doc__ = method.__doc__
+    return wrapper
 
 try:
     import fcntl
@@ -526,6 +551,7 @@ class RunWriter:
         if self._closed:
             raise RuntimeError(f"RunWriter for {self.out_dir} is closed")
 
+    @_uninterrupted
     def write_frame(self, t: float, sets: dict[str, dict[str, np.ndarray]]) -> None:
         """Append one output frame; on return it is on disk and listed in result.xdmf."""
         self._check_open()
@@ -649,6 +675,7 @@ class RunWriter:
         _atomic_write_text(self.xdmf_path, text)
 
     # -- probes ------------------------------------------------------------
+    @_uninterrupted
     def write_probes(self, t: float, values: Sequence[float]) -> None:
         """Append one row to probes.csv; floats are written with repr, which round-trips exactly."""
         self._check_open()
@@ -666,11 +693,13 @@ class RunWriter:
     def _write_run_json(self) -> None:
         _atomic_write_text(self.run_json_path, _dumps(self._info, indent=2) + "\n")
 
+    @_uninterrupted
     def update(self, **info: Any) -> None:
         """Merge ``info`` into run.json (e.g. progress, timings) and rewrite it atomically."""
         self._info.update(info)
         self._write_run_json()
 
+    @_uninterrupted
     def close(self, status: str = "completed", message: str | None = None) -> None:
         """Record the final status and close the files; later calls do nothing."""
         if status not in _STATUSES:
