@@ -43,7 +43,11 @@ State of the hydrostatic tank (1 m x 0.5 m water, dx = 0.02, 3 wall layers), mea
   by about 0.9 dx (volume drift to look at). With the "laplacian" walls it does not help (0.2 sqrt(gH)).
   The surface row is 0.32 dx above its start at 1 s. With `shifting = "standard"` the same run stops: the PPE
   finds a group of 15 rows with no free-surface (Dirichlet) row, i.e. particles pushed off the surface formed a
-  cluster whose pressure level is undetermined; such clusters need their own anchoring (or splash handling).
+  cluster whose pressure level is undetermined. Traced: it is one fluid particle that has entered the right wall
+  (x = 1.0129 with the wall face at 1.0) plus the 14 wall particles whose extrapolation rows see only it;
+  without shifting the same happens (33 rows). So the "extrapolation" mode has no no-penetration mechanism
+  (it hides the wall's velocity jump from the divergence); it needs the wall's normal velocity in the
+  divergence (see below), and the shift must not carry particles towards a wall.
   Taking near-surface particles within 2h of a free-surface particle instead of METHOD's h lowers the rise at
   1 s from 0.0064 m to 0.0040 m (99th-percentile speed 0.0088 -> 0.0057 sqrt(gH)): the rows between h and 2h
   below the surface have truncated supports and their full shift pushes them up. Without shifting the run stops
