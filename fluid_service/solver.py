@@ -99,46 +99,21 @@ class FluidModel:
 
 
 @nb.njit(cache=True, parallel=True)
-def _wall_rows(pos_w, pos_f, offsets, nbrs, h, gx, gy, rows, cols, vals, rhs, rho):
-    """Off-diagonal entries -w_wf and the right-hand side of the wall rows (see module docstring)."""
-    nw = offsets.shape[0] - 1
-    for a in nb.prange(nw):
-        total = 0.0
-        for k in range(offsets[a], offsets[a + 1]):
-            b = nbrs[k]
-            dx = pos_w[a, 0] - pos_f[b, 0]
-            dy = pos_w[a, 1] - pos_f[b, 1]
-            total += w(math.sqrt(dx * dx + dy * dy), h)
-        s = 0.0
-        for k in range(offsets[a], offsets[a + 1]):
-            b = nbrs[k]
-            dx = pos_w[a, 0] - pos_f[b, 0]
-            dy = pos_w[a, 1] - pos_f[b, 1]
-            wt = w(math.sqrt(dx * dx + dy * dy), h) / total if total > 0.0 else 0.0
-            rows[k] = a
-            cols[k] = b
-            vals[k] = -wt
-            s += wt * (gx * dx + gy * dy)
-        rhs[a] = rho * s
-
-
-@nb.njit(cache=True, parallel=True)
-def _shepard(pos_a, pos_b, f_b, offsets, nbrs, h):
+def _shepard_weights(pos_a, pos_b, offsets, nbrs, h):
+    """Per-pair weights W_ab / sum_b W_ab (zero for a particle without neighbours)."""
     n = offsets.shape[0] - 1
-    out = np.zeros((n, f_b.shape[1]))
+    out = np.zeros(nbrs.shape[0])
     for a in nb.prange(n):
         total = 0.0
         for k in range(offsets[a], offsets[a + 1]):
             b = nbrs[k]
             dx = pos_a[a, 0] - pos_b[b, 0]
             dy = pos_a[a, 1] - pos_b[b, 1]
-            wt = w(math.sqrt(dx * dx + dy * dy), h)
-            total += wt
-            for d in range(f_b.shape[1]):
-                out[a, d] += wt * f_b[b, d]
+            out[k] = w(math.sqrt(dx * dx + dy * dy), h)
+            total += out[k]
         if total > 0.0:
-            for d in range(f_b.shape[1]):
-                out[a, d] /= total
+            for k in range(offsets[a], offsets[a + 1]):
+                out[k] /= total
     return out
 
 
@@ -247,39 +222,35 @@ class FluidSolver:
         alpha = ppe_weights(div_r)
         div_u = np.zeros(len(xs))
         op.divergence(xs, u_star, L, xs, u_star, self.vol, *ff, h, div_u)
+        nf, nw = len(xs), len(self.wall_x)
+        wf = neighbour_lists(self.wall_x, radius, xs)
+        w_first = np.repeat(np.arange(nw), np.diff(wf[0]))
         wall_u = self.wall_v
         if m.wall_condition == "extrapolation":
             # the wall rows carry the normal-momentum condition; the fluid rows must not see the wall's velocity
-            # jump a second time, so the wall takes the fluid's intermediate velocity here
-            wall_u = _shepard(self.wall_x, xs, u_star, *neighbour_lists(self.wall_x, radius, xs), h)
+            # jump a second time, so the wall takes the fluid's (Shepard-averaged) intermediate velocity here
+            omega = _shepard_weights(self.wall_x, xs, *wf, h)
+            wall_u = np.zeros((nw, 2))
+            np.add.at(wall_u, w_first, omega[:, None] * u_star[wf[1]])
         op.divergence(xs, u_star, L, self.wall_x, wall_u, self.wall_vol, *fw, h, div_u)
-        nf, nw = len(xs), len(self.wall_x)
         # PPE (Eq. 17): fluid rows from the Laplacian, wall rows from the wall condition
         if m.wall_condition == "laplacian":
-            wf = neighbour_lists(self.wall_x, radius, xs)
             ww = neighbour_lists(self.wall_x, radius)
             A = build_matrix([(0, 0, *ff), (0, 1, *fw), (1, 0, *wf), (1, 1, *ww)], [xs, self.wall_x],
                              [self.vol, self.wall_vol], h, alpha=np.concatenate([alpha, np.ones(nw)]))
-            Mw = np.zeros((nw, 2, 2))
-            op.moment_matrix(self.wall_x, xs, self.vol, *wf, h, Mw)
-            op.moment_matrix(self.wall_x, self.wall_x, self.wall_vol, *ww, h, Mw)
-            Lw = np.broadcast_to(np.eye(2), (nw, 2, 2)).copy()
             div_w = np.zeros(nw)
-            op.divergence(self.wall_x, self.wall_v, Lw, xs, u_star, self.vol, *wf, h, div_w)
+            op.divergence(self.wall_x, self.wall_v, np.broadcast_to(np.eye(2), (nw, 2, 2)).copy(), xs, u_star,
+                          self.vol, *wf, h, div_w)
             b = np.concatenate([-alpha * rho * div_u / dt, -wet * rho * div_w / dt])
         else:
-            A = build_matrix([(0, 0, *ff), (0, 1, *fw)], [xs, self.wall_x], [self.vol, self.wall_vol], h,
-                             alpha=np.concatenate([alpha, np.ones(nw)]))
-            A_f = A[:nf]
-            wf_off, wf_nbr = neighbour_lists(self.wall_x, radius, xs)
-            rows = np.empty(len(wf_nbr), dtype=np.int64)
-            cols = np.empty(len(wf_nbr), dtype=np.int64)
-            vals = np.empty(len(wf_nbr))
-            b_w = np.zeros(nw)
-            _wall_rows(self.wall_x, xs, wf_off, wf_nbr, h, m.gravity[0], m.gravity[1], rows, cols, vals,
-                       b_w, rho)
-            scale = float(A_f.diagonal().mean())  # wall rows scaled like fluid rows, for the preconditioner
-            W = sp.coo_matrix((scale * vals, (rows, cols)), shape=(nw, nf + nw)).tocsr() + \
+            A_f = build_matrix([(0, 0, *ff), (0, 1, *fw)], [xs, self.wall_x], [self.vol, self.wall_vol], h,
+                               alpha=np.concatenate([alpha, np.ones(nw)]))[:nf]
+            # P_w - sum_f omega_wf P_f = rho sum_f omega_wf g . (r_w - r_f), scaled like the fluid rows for the
+            # preconditioner
+            scale = float(A_f.diagonal().mean())
+            rise = (self.wall_x[w_first] - xs[wf[1]]) @ np.asarray(m.gravity, dtype=np.float64)
+            b_w = rho * np.bincount(w_first, weights=omega * rise, minlength=nw)
+            W = sp.coo_matrix((-scale * omega, (w_first, wf[1])), shape=(nw, nf + nw)).tocsr() + \
                 sp.csr_matrix((np.full(nw, scale), (np.arange(nw), nf + np.arange(nw))), shape=(nw, nf + nw))
             A = sp.vstack([A_f, W]).tocsr()
             b = np.concatenate([-alpha * rho * div_u / dt, scale * b_w])
