@@ -56,14 +56,20 @@ def build_fmu(case_path, out_path, overrides=()) -> Path:
     Bad input (unreadable or invalid case, no [solid] section, a solid that cannot be assembled, an output
     path that cannot be written) raises CaseError with a one-line message."""
     case, raw = load_case(case_path, list(overrides))
+    return build_case_fmu(case, raw, str(case_path), out_path)
+
+
+def build_case_fmu(case, raw: dict, source: str, out_path) -> Path:
+    """As build_fmu, for a case already loaded (`case, raw = sphcore.case.load_case(...)`; source names it in
+    messages)."""
     if case.solid is None:
-        raise CaseError(f"{case_path}: the case has no [solid] section: there is no solid to package as an FMU")
+        raise CaseError(f"{source}: the case has no [solid] section: there is no solid to package as an FMU")
     out = Path(out_path)
     if out.suffix != ".fmu":
         raise CaseError(f"{out}: the FMU file name must end in .fmu")
     if out.is_dir():
         raise CaseError(f"{out}: is a directory")
-    _check_solid(case, str(case_path))
+    _check_solid(case, source)
     text = json.dumps(raw, indent=1, sort_keys=True)
     module, cls = script_names(case.case.name, text)
     from pythonfmu.builder import FmuBuilder
@@ -74,7 +80,8 @@ def build_fmu(case_path, out_path, overrides=()) -> Path:
         (tmp / CASE_FILE).write_text(text)
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
-            FmuBuilder.build_FMU(script, dest=out, project_files=[tmp / CASE_FILE])
+            FmuBuilder.build_FMU(script, dest=out, project_files=[tmp / CASE_FILE],
+                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         except OSError as e:
             raise CaseError(f"{out}: cannot write the FMU: {e.strerror or e}") from None
         finally:

@@ -5,24 +5,39 @@ The case comes from the FMU's resources folder (`case.json`, the resolved case w
 
 Variables (value references in this order):
   parameters   density, youngs_modulus or bulk_modulus (whichever the case gives), poisson_ratio, damping:
-               causality parameter, variability fixed; set before or during initialisation, the participant is
+               causality parameter, variability fixed; set before the end of initialisation, the participant is
                rebuilt from the case with these values when initialisation ends
   inputs       fx[i], fy[i]: force [N per metre of depth] on interface particle i, start 0, held until changed
   outputs      x[i], y[i], vx[i], vy[i]: position [m] and velocity [m/s] of interface particle i;
                one output per probe column (e.g. tip_x, tip_y: displacement of the material point [m])
+  locals       solid_time [s] (the solid's simulated time; after a failed step the time of the failed state),
+               solid_steps (integer: solid time steps taken so far), kinetic_energy, strain_energy [J/m]
 The interface is the solid's interface particles (case with a fluid); a solid-only case has none, and then only
 the probes are outputs.
 
-A non-finite load or an unstable solid makes do_step return False with an error-status message in the FMU's log
-(pythonfmu 0.7 reports a False step to the host as fmi2Discard); after an unstable step the instance refuses
-further steps (its state is the failed one).
+FMU state: fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate keep and restore complete copies of the solid
+(the participant's snapshot, the inputs, the time, the failure status); fmi2SerializeFMUstate writes such a state
+as bytes (numpy .npz, no pickled objects) and fmi2DeSerializeFMUstate reads it back, into any instance of the same
+FMU built with the same parameter values.
+
+Bad calls never raise into pythonfmu (its native layer turns a Python exception into fmi2Fatal and frees the
+instance's Python object, so later calls would touch freed memory). Instead they are logged with error status
+and the next doStep is refused with fmi2Discard (pythonfmu 0.7 reports a False do_step as fmi2Discard):
+  - doStep before the end of initialisation, with a step size that is not positive and finite, or from a
+    communication point other than the instance's current time;
+  - a non-finite load (the step is refused; the instance can go on once the load is finite);
+  - setReal of a value reference that is not a real input or parameter (e.g. more loads than the interface
+    has), or of a parameter after initialisation; getReal/getInteger of an unknown value reference returns NaN/0;
+  - an unstable solid, or parameters the case rejects: every later step fails (the state is the failed one).
 """
+import io
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
 from coupler.participant import ParticipantFailure
@@ -31,6 +46,8 @@ from sphcore.case import CaseError
 from sphcore.case.schema import Case
 
 CASE_FILE = "case.json"
+LOCALS = ("solid_time", "solid_steps", "kinetic_energy", "strain_energy")
+STATE_FORMAT = "sphfsi-solid-fmu-state-1"
 
 # pythonfmu 0.7's native loader (findClass) releases a borrowed reference to the slave module's namespace each
 # time an FMU is instantiated; without a reference taken back per instance, the second instance of an FMU in one
@@ -61,6 +78,37 @@ def with_parameters(raw: dict, values: dict[str, float]) -> dict:
     return raw
 
 
+def state_to_bytes(state: dict) -> bytes:
+    """A nested dict of arrays, numbers, strings, booleans and None as .npz bytes (keys joined by '/')."""
+    flat = {}
+
+    def put(prefix, obj):
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                put(f"{prefix}/{k}" if prefix else str(k), v)
+        elif obj is not None:
+            flat[prefix] = np.asarray(obj)
+    put("", state)
+    buf = io.BytesIO()
+    np.savez(buf, **flat)
+    return buf.getvalue()
+
+
+def state_from_bytes(data: bytes) -> dict:
+    state = {}
+    with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as npz:
+        for key in npz.files:
+            value = npz[key]
+            if value.ndim == 0:
+                value = value.item()
+            node = state
+            *path, leaf = key.split("/")
+            for k in path:
+                node = node.setdefault(k, {})
+            node[leaf] = value
+    return state
+
+
 class SolidSlave(Fmi2Slave):
     """Common implementation; each built FMU subclasses it under its own (unique) class and module name."""
 
@@ -81,7 +129,9 @@ class SolidSlave(Fmi2Slave):
         if case.solid is None:
             raise CaseError(f"{self._source}: the case has no [solid] section")
         self._failed = None
+        self._initialised = False
         self._t0 = 0.0
+        self._time = 0.0
         self._names = material_parameters(self._raw)
         self._built_with = parameter_values(case, self._names)
         self.params = dict(self._built_with)
@@ -99,6 +149,7 @@ class SolidSlave(Fmi2Slave):
     def _refresh(self) -> None:
         self.pos, self.vel = self.participant.interface_kinematics()
         self.probe = np.asarray(self.participant.probe_values(), dtype=np.float64)
+        self.diag = self.participant.diagnostics()
 
     def _declare(self) -> None:
         for name in self._names:
@@ -124,15 +175,43 @@ class SolidSlave(Fmi2Slave):
                 column, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.exact, description=f"probe column {column} [m]",
                 getter=lambda j=k: self.probe[j]))
+        self.register_variable(Real(
+            "solid_time", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
+            initial=Fmi2Initial.calculated, description="simulated time of the solid [s]",
+            getter=lambda: self._time))
+        self.register_variable(Integer(
+            "solid_steps", causality=Fmi2Causality.local, variability=Fmi2Variability.discrete,
+            initial=Fmi2Initial.calculated, description="solid time steps taken so far",
+            getter=lambda: self.diag["solid_steps"]))
+        for name, text in (("kinetic_energy", "kinetic energy of the solid [J/m]"),
+                           ("strain_energy", "stored (strain) energy of the solid [J/m]")):
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.calculated, description=text, getter=lambda k=name: self.diag[k]))
+        self._real_inputs = {v.value_reference for v in self.vars.values()
+                             if isinstance(v, Real) and v.causality in (Fmi2Causality.input, Fmi2Causality.parameter)}
+        self._n_inputs = 2 * len(self.fx)
 
     def _set_parameter(self, name: str, value: float) -> None:
+        if self._initialised:
+            self._refuse(f"setReal: parameter {name} = {value!r} after initialisation (parameters are fixed once "
+                         "initialisation has ended)")
+            return
         self.params[name] = float(value)
+
+    def _refuse(self, message: str) -> None:
+        """A bad call: logged as an error, and the instance refuses every later step."""
+        self.log(message, Fmi2Status.error)
+        if self._failed is None:
+            self._failed = message
 
     # ---- FMI calls -------------------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._t0 = float(start_time or 0.0)
+        self._time = self._t0
 
     def exit_initialization_mode(self):
+        self._initialised = True
         if self.params == self._built_with:
             return
         try:
@@ -145,8 +224,21 @@ class SolidSlave(Fmi2Slave):
         self._built_with = dict(self.params)
 
     def do_step(self, current_time, step_size):
+        if not self._initialised:
+            self.log(f"doStep at t = {current_time!r} s before the end of initialisation "
+                     "(call fmi2ExitInitializationMode first)", Fmi2Status.error)
+            return False
         if self._failed is not None:
             self.log(f"the solid failed earlier: {self._failed}", Fmi2Status.error)
+            return False
+        if not (math.isfinite(step_size) and step_size > 0.0 and math.isfinite(current_time)):
+            self.log(f"doStep at t = {current_time!r} s with step size {step_size!r} s: the step size must be "
+                     "positive and finite", Fmi2Status.error)
+            return False
+        if abs(current_time - self._time) > 1e-9 * step_size + 4 * math.ulp(abs(self._time)):
+            self.log(f"doStep from t = {current_time!r} s, but the solid is at t = {self._time!r} s (the "
+                     "communication point must be the end of the previous step, or of a restored state)",
+                     Fmi2Status.error)
             return False
         loads = np.column_stack([self.fx, self.fy])
         if not np.isfinite(loads).all():
@@ -154,20 +246,115 @@ class SolidSlave(Fmi2Slave):
             self.log(f"non-finite load on interface particle {bad} at t = {current_time:.9g} s "
                      f"(fx = {self.fx[bad]!r}, fy = {self.fy[bad]!r})", Fmi2Status.error)
             return False
+        target = current_time + step_size
         try:
             if len(loads):  # every step, as the coupler passes the loads of each window
                 self.participant.set_interface_loads(loads)
-            self.participant.advance(current_time + step_size - self._t0)
+            self.participant.advance(target - self._t0)
         except ParticipantFailure as e:
             self._failed = str(e)
+            self._time = self._t0 + e.time
+            self._refresh_after_failure()
             self.log(f"solid unstable: {e}", Fmi2Status.error)
             return False
+        self._time = target
         self._refresh()
         if not (np.isfinite(self.pos).all() and np.isfinite(self.probe).all()):
-            self._failed = f"non-finite outputs at t = {current_time + step_size:.9g} s"
+            self._failed = f"non-finite outputs at t = {target:.9g} s"
             self.log(self._failed, Fmi2Status.error)
             return False
         return True
+
+    def _refresh_after_failure(self) -> None:
+        try:
+            self._refresh()
+        except Exception:  # the failed state may not even be readable; the outputs keep their last values
+            pass
+
+    # value references: an unknown one is an error message, never an exception (see the module docstring)
+    def set_real(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            if vr not in self._real_inputs:
+                self._refuse(f"setReal: value reference {vr} is not a real input or parameter of this FMU (its "
+                             f"{self._n_inputs} inputs fx[i], fy[i] are value references {len(self._names)}.."
+                             f"{len(self._names) + self._n_inputs - 1}; parameters 0..{len(self._names) - 1}); "
+                             "later steps are refused")
+                continue
+            self.vars[vr].setter(value)
+
+    def get_real(self, vrs):
+        out = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if not isinstance(var, Real):
+                self.log(f"getReal: value reference {vr} is not a real variable of this FMU", Fmi2Status.error)
+                out.append(math.nan)
+                continue
+            out.append(float(var.getter()))
+        return out
+
+    def get_integer(self, vrs):
+        out = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if not isinstance(var, Integer):
+                self.log(f"getInteger: value reference {vr} is not an integer variable of this FMU",
+                         Fmi2Status.error)
+                out.append(0)
+                continue
+            out.append(int(var.getter()))
+        return out
+
+    def set_integer(self, vrs, values):
+        for vr in vrs:
+            self._refuse(f"setInteger: value reference {vr}: this FMU has no integer inputs; later steps are refused")
+
+    def set_boolean(self, vrs, values):
+        for vr in vrs:
+            self._refuse(f"setBoolean: value reference {vr}: this FMU has no boolean inputs; later steps are refused")
+
+    def set_string(self, vrs, values):
+        for vr in vrs:
+            self._refuse(f"setString: value reference {vr}: this FMU has no string inputs; later steps are refused")
+
+    # ---- FMU state -------------------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        return {"format": STATE_FORMAT, "solid": self.participant.snapshot(), "fx": self.fx.copy(),
+                "fy": self.fy.copy(), "time": self._time, "t0": self._t0, "failed": self._failed,
+                "initialised": self._initialised, "parameters": dict(self._built_with)}
+
+    def _set_fmu_state(self, state):
+        try:
+            if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+                what = state.get("format") if isinstance(state, dict) else type(state).__name__
+                raise ValueError(f"not a state of this FMU ({what})")
+            params = {k: float(v) for k, v in state["parameters"].items()}
+            if params != self._built_with:
+                raise ValueError(f"the state was taken with parameters {params}, this instance has "
+                                 f"{self._built_with}")
+            if state["fx"].shape != self.fx.shape:
+                raise ValueError(f"the state has {len(state['fx'])} interface particles, this instance "
+                                 f"{len(self.fx)}")
+            self.participant.restore_snapshot(state["solid"])
+        except Exception as e:
+            self._refuse(f"fmi2SetFMUstate: {e}; later steps are refused")
+            return
+        self.fx[:], self.fy[:] = state["fx"], state["fy"]
+        self._time, self._t0 = float(state["time"]), float(state["t0"])
+        self._failed = state.get("failed")
+        self._initialised = bool(state["initialised"])
+        self._refresh_after_failure()
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return state_to_bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        try:
+            return state_from_bytes(data)
+        except Exception as e:  # not bytes of a state: fmi2SetFMUstate with it is refused (logged there)
+            return {"format": f"unreadable serialized state of {len(data)} bytes ({type(e).__name__})"}
 
 
 _DESCRIPTIONS = {
@@ -177,4 +364,3 @@ _DESCRIPTIONS = {
     "poisson_ratio": "Poisson ratio nu",
     "damping": "Rayleigh mass-proportional damping xi [1/s]",
 }
-

@@ -56,12 +56,21 @@ class SolidParticipant:
         return {"solid_steps": steps}
 
     def save(self):
-        self._saved = self.solver.save_state()
+        self._saved = self.snapshot()
 
     def restore(self):
         if self._saved is None:
             raise RuntimeError("restore() without save()")
-        self.solver.restore_state(self._saved)
+        self.restore_snapshot(self._saved)
+
+    def snapshot(self) -> dict:
+        """A copy of the whole solid state (arrays and counters), independent of later steps: any number can be
+        kept (the FMU's get/set FMU state); save()/restore() keep one."""
+        return self.solver.save_state()
+
+    def restore_snapshot(self, state: dict) -> None:
+        """Return to a state from snapshot() (the state is not consumed: it can be restored again)."""
+        self.solver.restore_state(state)
 
     def probe_columns(self) -> list[str]:
         return self.probes.columns

@@ -218,3 +218,103 @@ def test_fmpy_command_line_in_a_fresh_process(built, tmp_path):
     data = np.genfromtxt(out, delimiter=",", names=True)
     probes, _ = reference(PLATE_SET)
     np.testing.assert_allclose(data["tip_y"], probes[:, 1], rtol=1e-12, atol=1e-15)
+
+
+def test_fmu_state_get_set_and_serialise(built):
+    """fmi2GetFMUstate / SetFMUstate return an instance to an earlier state (the steps after it are repeated bit for
+    bit); a serialised state restores into another instance of the FMU."""
+    md = fmpy.read_model_description(str(built["plate"]))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    cols = ["tip_x", "tip_y"]
+    a = Instance(built["plate"], "a")
+    for _ in range(3):
+        a.step()
+    state = a.fmu.getFMUstate()
+    t_saved = a.t
+    first = []
+    for _ in range(4):
+        a.step()
+        first.append(a.get(cols))
+    a.fmu.setFMUstate(state)
+    a.t = t_saved
+    assert a.fmu.getReal([a.vr["solid_time"]]) == [t_saved]
+    again = []
+    for _ in range(4):
+        a.step()
+        again.append(a.get(cols))
+    np.testing.assert_array_equal(np.array(again), np.array(first))
+    assert abs(first[-1][1] - first[0][1]) > 1e-4  # the tip moved over these steps
+    data = a.fmu.serializeFMUstate(state)
+    a.fmu.freeFMUstate(state)
+    b = Instance(built["plate"], "b")  # a fresh instance, at t = 0
+    restored = b.fmu.deSerializeFMUstate(data)
+    b.fmu.setFMUstate(restored)
+    b.fmu.freeFMUstate(restored)
+    b.t = t_saved
+    other = []
+    for _ in range(4):
+        b.step()
+        other.append(b.get(cols))
+    np.testing.assert_array_equal(np.array(other), np.array(first))
+    probes, _ = reference(PLATE_SET)
+    np.testing.assert_allclose(np.array(first), probes[4:8], rtol=1e-12, atol=1e-15)
+    a.close()
+    b.close()
+
+
+def test_bad_calls_are_error_status_not_a_crash(baffle, capsys):
+    """doStep before initialisation, from a wrong communication point, setReal of a value reference that is not an
+    input (too many loads, an output), a state of another FMU: an error in the log and fmi2Discard for the step,
+    never an exception in the host."""
+    md = fmpy.read_model_description(str(baffle))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    n = sum(1 for name in vr if name.startswith("fx["))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(baffle)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="early")
+    fmu.instantiate(loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    with pytest.raises(FMICallException, match="discard"):
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=STEP)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    with pytest.raises(FMICallException, match="discard"):
+        fmu.doStep(currentCommunicationPoint=0.5, communicationStepSize=STEP)
+    with pytest.raises(FMICallException, match="discard"):
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=-STEP)
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=STEP)  # the instance is still usable
+    assert fmu.getReal([vr["solid_time"]]) == [STEP]
+    assert math.isnan(fmu.getReal([len(md.modelVariables) + 7])[0])
+    fmu.setReal([vr[f"fx[{n - 1}]"] + 2 * n + 1], [1.0])  # a load beyond the interface (the count is wrong)
+    with pytest.raises(FMICallException, match="discard"):
+        fmu.doStep(currentCommunicationPoint=STEP, communicationStepSize=STEP)
+    fmu.terminate()
+    fmu.freeInstance()
+    out = capsys.readouterr().out
+    assert "[ERROR] doStep at t = 0.0 s before the end of initialisation" in out
+    assert "doStep from t = 0.5 s, but the solid is at t = 0.0 s" in out
+    assert "step size must be positive and finite" in out
+    assert "getReal: value reference" in out
+    assert f"is not a real input or parameter of this FMU (its {2 * n} inputs" in out
+    assert "the solid failed earlier: setReal: value reference" in out
+    # an output is not an input; a parameter is fixed after initialisation
+    inst = Instance(baffle, "out")
+    inst.set(["x[0]"], [0.0])
+    with pytest.raises(FMICallException, match="discard"):
+        inst.step()
+    inst.close()
+    inst = Instance(baffle, "param")
+    inst.set(["damping"], [1.0])
+    with pytest.raises(FMICallException, match="discard"):
+        inst.step()
+    inst.close()
+    inst = Instance(baffle, "garbage")  # bytes that are no serialised state of this FMU
+    state = inst.fmu.deSerializeFMUstate(b"not a state")
+    inst.fmu.setFMUstate(state)
+    inst.fmu.freeFMUstate(state)
+    with pytest.raises(FMICallException, match="discard"):
+        inst.step()
+    inst.close()
+    out = capsys.readouterr().out
+    assert "fmi2SetFMUstate: not a state of this FMU (unreadable serialized state" in out
+    assert f"value reference {vr['x[0]']} is not a real input" in out
+    assert "parameter damping = 1.0 after initialisation" in out
