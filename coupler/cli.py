@@ -1,6 +1,7 @@
 """sphfsi: the command line.
 
     sphfsi run CASE.toml [--out DIR] [--set key.path=value ...] [--quiet] [--transport zmq|inprocess]
+               [--solid service|fmu]
     sphfsi check CASE.toml [--set ...]
     sphfsi plot DIR
     sphfsi serve solid|fluid --endpoint tcp://127.0.0.1:PORT [--parent-pid PID] [--idle-grace S] [--quiet]
@@ -37,6 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--transport", choices=["zmq", "inprocess"], default="zmq",
                      help="how the coupler reaches its participants: ZeroMQ services in child processes (default) "
                           "or objects in this process")
+    run.add_argument("--solid", choices=["service", "fmu"], default="service",
+                     help="the solid participant as --transport says (default), or the case's solid built as an "
+                          "FMI 2.0 FMU (DIR/solid.fmu) and driven through fmpy in this process")
     check = sub.add_parser("check", help="validate a case and print what would run")
     check.add_argument("case")
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
@@ -125,6 +129,8 @@ def cmd_run(args) -> int:
         endpoints[kind] = endpoint
     if endpoints:
         options["endpoints"] = endpoints
+    if args.solid != "service":
+        options["solid"] = args.solid
     summary = run_case(case, raw, args.case, out, quiet=args.quiet, **options)
     columns, data = read_probes(out)
     result = write_validation(out, case, columns, data)

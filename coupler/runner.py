@@ -5,6 +5,7 @@ from sphcore.case import CaseError
 from sphcore.case.schema import Case
 from sphcore.output import RunWriter
 
+from .fmu_participant import FmuError
 from .participant import Participant, ParticipantFailure
 from .progress import Progress
 
@@ -13,13 +14,13 @@ class RunFailed(RuntimeError):
     """The run stopped before its end time; the message says why and where the output is."""
 
 
-def build_participants(case: Case, source: str) -> list[Participant]:
-    """Only what the scene declares is constructed (a solid-only scene starts no fluid)."""
+def build_participants(case: Case, source: str, kinds=None) -> list[Participant]:
+    """Only what the scene declares is constructed (a solid-only scene starts no fluid); `kinds`: only these."""
     participants = []
-    if case.solid is not None:
+    if case.solid is not None and (kinds is None or "solid" in kinds):
         from solid_service.participant import SolidParticipant
         participants.append(SolidParticipant(case, source))
-    if case.fluid is not None:
+    if case.fluid is not None and (kinds is None or "fluid" in kinds):
         from fluid_service.participant import FluidParticipant
         participants.append(FluidParticipant(case, source))
     return participants
@@ -70,6 +71,8 @@ class EventClock:
 
 
 TRANSPORTS = ("zmq", "inprocess")
+SOLIDS = ("service", "fmu")  # the solid participant as --transport says, or the solid FMU driven through fmpy
+FMU_FILE = "solid.fmu"       # the FMU of a --solid fmu run, built into its output directory
 CONNECT_TIMEOUT = 10.0  # [s] for a named service to answer the handshake
 
 
@@ -79,14 +82,17 @@ def scene_kinds(case: Case) -> list[str]:
 
 
 def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, transport: str = "inprocess",
-             endpoints: dict | None = None) -> dict:
+             endpoints: dict | None = None, solid: str = "service") -> dict:
     """Run a case into out_dir. transport "inprocess" calls the participants directly; "zmq" talks to one service
     per participant over ZeroMQ: services already running at `endpoints` (kind -> endpoint, e.g. on other
     hosts; from the command line or the case's [services]) are connected to, the others are launched as child
     processes on free loopback ports (coupler.services). Every service is shut down at the end, on an error and
-    on Ctrl-C."""
+    on Ctrl-C. solid "fmu": the solid is the case's solid FMU (built into out_dir/solid.fmu) driven through fmpy
+    in this process (coupler.fmu_participant), whatever the transport of the others."""
     if transport not in TRANSPORTS:
         raise ValueError(f"unknown transport {transport!r}; choose one of {', '.join(TRANSPORTS)}")
+    if solid not in SOLIDS:
+        raise ValueError(f"unknown solid {solid!r}; choose one of {', '.join(SOLIDS)}")
     endpoints = dict(endpoints or {})
     if case.services is not None:
         endpoints = {**{k: v for k, v in case.services.model_dump().items() if v}, **endpoints}
@@ -95,41 +101,65 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
     if unused:
         raise CaseError(f"{source}: an endpoint is given for {', '.join(unused)}, which the scene does not have "
                         f"(participants: {', '.join(kinds)})")
-    if transport == "inprocess":
-        if endpoints:
-            raise CaseError(f"{source}: service endpoints ({', '.join(endpoints)}) need --transport zmq")
-        return _run(case, raw, source, Path(out_dir), quiet, build_participants(case, source), transport)
-    from .remote import RemoteError, RemoteParticipant
-    from .services import remote_participants
-    connected = {}
+    if solid == "fmu":
+        if case.solid is None:
+            raise CaseError(f"{source}: --solid fmu: the case has no [solid] section (no solid to run as an FMU)")
+        if "solid" in endpoints:
+            raise CaseError(f"{source}: --solid fmu and a solid service endpoint ({endpoints['solid']}) exclude "
+                            "each other: choose one")
+    if transport == "inprocess" and endpoints:
+        raise CaseError(f"{source}: service endpoints ({', '.join(endpoints)}) need --transport zmq")
+    out_dir = Path(out_dir)
+    from .remote import RemoteError
+    local, connected = {}, {}
     try:
+        if solid == "fmu":
+            local["solid"] = _solid_fmu(case, raw, source, out_dir)
+        rest = [k for k in kinds if k not in local]
+        if transport == "inprocess":
+            by_kind = {**local, **{p.kind: p for p in build_participants(case, source, rest)}}
+            return _run(case, raw, source, out_dir, quiet, [by_kind[k] for k in kinds], transport, solid)
+        from .remote import RemoteParticipant
+        from .services import remote_participants
         for kind, endpoint in endpoints.items():
             try:
                 connected[kind] = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT)
             except RemoteError as e:
                 raise CaseError(f"{source}: {kind} service at {endpoint}: {e}") from None
             connected[kind].timeout = None      # a long solve on the other side is not a failure
-        with remote_participants([k for k in kinds if k not in connected], raw, source) as launched:
-            by_kind = {**connected, **{p.kind: p for p in launched}}
-            return _run(case, raw, source, Path(out_dir), quiet, [by_kind[k] for k in kinds], transport)
+        with remote_participants([k for k in rest if k not in connected], raw, source) as launched:
+            by_kind = {**local, **connected, **{p.kind: p for p in launched}}
+            return _run(case, raw, source, out_dir, quiet, [by_kind[k] for k in kinds], transport, solid)
     except RemoteError as e:
         raise RunFailed(f"service error: {e}") from None
+    except FmuError as e:
+        raise RunFailed(str(e)) from None
     finally:
         for p in connected.values():
             try:
                 p.shutdown()
             finally:
                 p.close()
+        for p in local.values():
+            p.close()
 
 
-def _run(case, raw, source, out_dir, quiet, participants, transport) -> dict:
+def _solid_fmu(case, raw, source, out_dir):
+    """The case's solid as an FMU (built into out_dir), wrapped as a participant."""
+    from fmu.build import build_case_fmu
+    from .fmu_participant import FmuParticipant
+    return FmuParticipant(build_case_fmu(case, raw, source, out_dir / FMU_FILE))
+
+
+def _run(case, raw, source, out_dir, quiet, participants, transport, solid="service") -> dict:
     infos = [p.initialise() for p in participants]
     from .coupling import make_scheme
     scheme = make_scheme(case, participants)
     columns = [c for p in participants for c in p.probe_columns()] + scheme.probe_columns()
     end = case.case.end_time
     progress = Progress(end, case.output.progress_interval, quiet)
-    meta = {"source": source, "participants": infos, "coupling": scheme.name, "transport": transport}
+    meta = {"source": source, "participants": infos, "coupling": scheme.name, "transport": transport,
+            "solid": solid}
     with RunWriter(out_dir, raw, columns, meta) as writer:
         def frame(t):
             sets = {}

@@ -255,7 +255,7 @@ class SolidSlave(Fmi2Slave):
             self._failed = str(e)
             self._time = self._t0 + e.time
             self._refresh_after_failure()
-            self.log(f"solid unstable: {e}", Fmi2Status.error)
+            self.log(str(e), Fmi2Status.error)  # "solid unstable at step ..., t = ...: why, where"
             return False
         self._time = target
         self._refresh()

@@ -1,5 +1,6 @@
 """The solid as an FMI 2.0 co-simulation FMU (fmu/): build, model description, fmpy validation, results equal to
 the in-process participant, independent instances, load inputs, failures as error status, bad build input."""
+import json
 import math
 import os
 import subprocess
@@ -318,3 +319,105 @@ def test_bad_calls_are_error_status_not_a_crash(baffle, capsys):
     assert "fmi2SetFMUstate: not a state of this FMU (unreadable serialized state" in out
     assert f"value reference {vr['x[0]']} is not a real input" in out
     assert "parameter damping = 1.0 after initialisation" in out
+
+
+# ---- the solid FMU as the coupler's solid participant (sphfsi run --solid fmu) ------------------------------
+GATE = ROOT / "cases" / "elastic_gate.toml"
+# the explicit scheme is unstable on the gate after a few milliseconds (README, elastic gate): 3 ms of it
+GATE_SET = {"explicit": ["numerics.dx=0.0025", "case.end_time=0.003", "output.probe_interval=0.00025",
+                         "coupling.scheme=explicit"],
+            "implicit": ["numerics.dx=0.0025", "case.end_time=0.006", "output.probe_interval=0.0005",
+                         "coupling.scheme=implicit"]}
+
+
+def gate_run(out, scheme, solid, transport="inprocess"):
+    """Probes, failure message (None: completed) and run.json of the coarse gate's first milliseconds."""
+    from coupler.runner import RunFailed, run_case
+    from sphcore.output import read_probes
+    case, raw = load_case(GATE, GATE_SET[scheme])
+    failure = None
+    try:
+        run_case(case, raw, str(GATE), out, quiet=True, transport=transport, solid=solid)
+    except RunFailed as e:
+        failure = str(e).replace(str(out), "OUT")
+    columns, data = read_probes(out)
+    return columns, np.asarray(data), failure, json.loads((out / "run.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def gate_reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("gate")
+    return {s: gate_run(d / s, s, "service") for s in ("explicit", "implicit")}
+
+
+@pytest.mark.parametrize("scheme", ["explicit", "implicit"])
+def test_coupled_gate_with_solid_fmu_equals_in_process(gate_reference, tmp_path, scheme):
+    """The coarse gate with the solid FMU driven through fmpy gives the in-process run's probes (tip history,
+    coupling iterations, interface force) to the last bit, with the explicit and the implicit scheme (which saves
+    and restores the FMU's state every iteration)."""
+    columns, ref, failure_ref, _ = gate_reference[scheme]
+    got_columns, got, failure, info = gate_run(tmp_path / "fmu", scheme, "fmu")
+    assert failure_ref is None and failure is None
+    assert got_columns == columns and got.shape == ref.shape and len(ref) == 13
+    tip_x = columns.index("tip_x")
+    assert np.abs(ref[:, tip_x]).max() > 1e-5  # the gate has moved
+    if scheme == "implicit":
+        assert ref[1:, columns.index("coupling_iterations")].max() > 1  # windows were iterated (state restored)
+    np.testing.assert_array_equal(got, ref)
+    assert info["status"] == "completed" and info["solid"] == "fmu"
+    assert (tmp_path / "fmu" / "solid.fmu").is_file()
+    import h5py
+    with h5py.File(tmp_path / "fmu" / "result.h5", "r") as f:
+        last = f["frames"][sorted(f["frames"])[-1]]
+        assert set(last["solid_interface"]) >= {"position", "velocity"} and "solid" not in last
+
+
+def test_cli_solid_fmu_with_fluid_service(gate_reference, tmp_path, capsys):
+    """`sphfsi run --solid fmu` with the default transport: the fluid is a ZeroMQ service, the solid the FMU;
+    same probes as the in-process run."""
+    columns, ref, _, _ = gate_reference["explicit"]
+    out = tmp_path / "cli"
+    args = ["run", str(GATE), "--solid", "fmu", "--quiet", "--out", str(out)]
+    for s in GATE_SET["explicit"]:
+        args += ["--set", s]
+    assert main(args) == 0
+    from sphcore.output import read_probes
+    got_columns, got = read_probes(out)
+    assert got_columns == columns
+    np.testing.assert_array_equal(np.asarray(got), ref)
+    info = json.loads((out / "run.json").read_text())
+    assert info["solid"] == "fmu" and info["transport"] == "zmq"
+
+
+def test_solid_fmu_failure_is_the_in_process_failure(tmp_path, capsys):
+    """A solid that goes unstable inside the FMU stops the run as it does in-process: exit 3, the same message
+    (step, time, particle), output up to the failure kept."""
+    base = ["run", str(PLATE), "--transport", "inprocess", "--quiet", "--set", "numerics.dx=0.005",
+            "--set", "case.end_time=0.05", "--set", "solid.initial_velocity.vf=3.0"]
+    assert main(base + ["--out", str(tmp_path / "ref")]) == 3
+    ref = capsys.readouterr().err.replace(str(tmp_path / "ref"), "OUT")
+    assert main(base + ["--out", str(tmp_path / "fmu"), "--solid", "fmu"]) == 3
+    got = capsys.readouterr().err.replace(str(tmp_path / "fmu"), "OUT")
+    assert "solid unstable at step" in ref and "det F <= 0" in ref
+    assert got == ref
+    for d in ("ref", "fmu"):
+        assert json.loads((tmp_path / d / "run.json").read_text())["status"] == "failed"
+
+
+def test_solid_fmu_run_rejects_bad_input(tmp_path, capsys):
+    assert main(["run", str(ROOT / "cases" / "dam_break.toml"), "--solid", "fmu", "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--solid fmu: the case has no [solid] section" in err
+    assert main(["run", str(PLATE), "--solid", "fmu", "--connect", "solid=tcp://127.0.0.1:9", "--out",
+                 str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "exclude each other" in err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_fmu_participant_checks_load_shape(baffle):
+    from coupler.fmu_participant import FmuParticipant
+    with FmuParticipant(baffle) as p:
+        p.initialise()
+        with pytest.raises(ValueError, match=r"interface loads have shape \(3, 2\), the solid FMU's interface has"):
+            p.set_interface_loads(np.zeros((3, 2)))
