@@ -421,3 +421,26 @@ def test_fmu_participant_checks_load_shape(baffle):
         p.initialise()
         with pytest.raises(ValueError, match=r"interface loads have shape \(3, 2\), the solid FMU's interface has"):
             p.set_interface_loads(np.zeros((3, 2)))
+
+
+def test_plate_period_of_the_fmu_alone_is_the_in_process_period(tmp_path):
+    """The oscillating plate (8 particles through the thickness, 1.75 periods) as the FMU alone, stepped by
+    fmpy.simulate_fmu at the case's probe interval (no inputs: a solid-only FMU has no loads), oscillates with the
+    period of the in-process run, measured the same way from the tip probe."""
+    from coupler.runner import run_case
+    from coupler.validation import measure_plate, plate_reference
+    from sphcore.output import read_probes
+    sets = ["numerics.dx=0.0025", "output.interval=0.45"]
+    case, raw = load_case(PLATE, sets)
+    run_case(case, raw, str(PLATE), tmp_path / "run", quiet=True, transport="inprocess")
+    columns, data = read_probes(tmp_path / "run")
+    data = np.asarray(data)
+    ref = measure_plate(data[:, 0], data[:, columns.index("tip_y")])
+    path = build_fmu(PLATE, tmp_path / "plate8.fmu", sets)
+    result = fmpy.simulate_fmu(str(path), stop_time=case.case.end_time, output_interval=case.probe_interval,
+                               output=["tip_y"])
+    got = measure_plate(result["time"], result["tip_y"])
+    beam = plate_reference(case)["period_s"]
+    assert abs(ref["period_s"] / beam - 1.0) < 0.05  # the plate oscillates as it should (+3.8 % at this dx)
+    assert abs(got["period_s"] / ref["period_s"] - 1.0) < 1e-9
+    assert abs(got["first_peak_m"] / ref["first_peak_m"] - 1.0) < 1e-9
