@@ -444,3 +444,55 @@ def test_plate_period_of_the_fmu_alone_is_the_in_process_period(tmp_path):
     assert abs(ref["period_s"] / beam - 1.0) < 0.05  # the plate oscillates as it should (+3.8 % at this dx)
     assert abs(got["period_s"] / ref["period_s"] - 1.0) < 1e-9
     assert abs(got["first_peak_m"] / ref["first_peak_m"] - 1.0) < 1e-9
+
+
+def _shared_libpython():
+    import sysconfig
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return None
+    path = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
+    return path if path.is_file() else None
+
+
+@pytest.mark.parametrize("preload", [False, True], ids=["dlopen", "LD_PRELOAD"])
+def test_c_host_embeds_the_fmu(built, tmp_path, preload):
+    """tests/fmu_host.c, a C program that knows nothing of Python, loads the FMU's binary with dlopen and runs
+    fmi2Instantiate, SetupExperiment, a refused early doStep, Enter/ExitInitializationMode, DoStep and GetReal: the
+    tip history is the in-process participant's. What the host needs: the shared libpython loaded globally (by the
+    host, or LD_PRELOAD) and the environment's site-packages on PYTHONPATH."""
+    import shutil
+    import sysconfig
+    import zipfile
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler (gcc or cc) on this machine: the C host cannot be built")
+    libpython = _shared_libpython()
+    if libpython is None:
+        pytest.skip("this Python has no shared libpython (built without --enable-shared): a C host cannot load it")
+    exe = tmp_path / "fmu_host"
+    build = subprocess.run([cc, "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(ROOT / "tests" / "fmu_host.c"),
+                            "-ldl"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    unzipped = tmp_path / "plate"
+    with zipfile.ZipFile(built["plate"]) as z:
+        z.extractall(unzipped)
+    md = fmpy.read_model_description(str(built["plate"]))
+    binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
+    env["PYTHONPATH"] = sysconfig.get_paths()["purelib"]  # numpy, numba, pythonfmu, ... (the project: see build)
+    if preload:
+        env["LD_PRELOAD"] = str(libpython)
+    args = [str(exe), "-" if preload else str(libpython), str(binary), (unzipped / "resources").as_uri(), md.guid,
+            repr(STEP), str(STEPS), str(vr["tip_x"]), str(vr["tip_y"])]
+    run = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    lines = run.stdout.split("\n")
+    assert lines[0] == "before_init_status 2"  # fmi2Discard, with the reason in the log
+    assert "doStep at t = 0.0 s before the end of initialisation" in run.stderr
+    assert lines[-2] == "done"
+    data = np.array([[float(x) for x in line.split()] for line in lines[1:-2]])
+    probes, _ = reference(PLATE_SET)
+    assert data.shape == (STEPS + 1, 3)
+    np.testing.assert_allclose(data[:, 0], np.arange(STEPS + 1) * STEP, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(data[:, 1:], probes, rtol=1e-12, atol=1e-15)
