@@ -91,7 +91,7 @@ class FmuParticipant:
             print(f"[{_STATUS[status] if 0 <= status < len(_STATUS) else status}] {text}")
 
     def _errors_since(self, mark: int) -> str:
-        msgs = [m for s, m in self.log[mark:] if s >= 2]
+        msgs = [" ".join(m.split()) for s, m in self.log[mark:] if s >= 2]  # one line each
         return "; ".join(msgs) if msgs else "no message in the FMU's log"
 
     def _call(self, what: str, f, *args):

@@ -42,7 +42,9 @@ from pythonfmu.enums import Fmi2Status
 
 from coupler.participant import ParticipantFailure
 from solid_service.participant import SolidParticipant
+from pydantic import ValidationError
 from sphcore.case import CaseError
+from sphcore.case.load import _format as case_error_message  # the one-line message of sphfsi run
 from sphcore.case.schema import Case
 
 CASE_FILE = "case.json"
@@ -124,8 +126,11 @@ class SolidSlave(Fmi2Slave):
             raise RuntimeError("the solid FMU needs its resources folder (case.json)")
         path = Path(self.resources) / CASE_FILE
         self._source = str(path)
-        self._raw = json.loads(path.read_text())
-        case = Case.model_validate(self._raw)
+        try:
+            self._raw = json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            raise CaseError(f"{self._source}: cannot read the FMU's case: {e}") from None
+        case = self._validate(self._raw)
         if case.solid is None:
             raise CaseError(f"{self._source}: the case has no [solid] section")
         self._failed = None
@@ -141,6 +146,12 @@ class SolidSlave(Fmi2Slave):
         self._declare()
 
     # ---- construction ----------------------------------------------------------------------------------
+    def _validate(self, raw: dict) -> Case:
+        try:
+            return Case.model_validate(raw)
+        except ValidationError as e:
+            raise CaseError(case_error_message(e, self._source, raw, set())) from None
+
     def _build(self, case: Case) -> None:
         self.participant = SolidParticipant(case, self._source)
         self.info = self.participant.initialise()
@@ -215,7 +226,7 @@ class SolidSlave(Fmi2Slave):
         if self.params == self._built_with:
             return
         try:
-            case = Case.model_validate(with_parameters(self._raw, self.params))
+            case = self._validate(with_parameters(self._raw, self.params))
             self._build(case)
         except Exception as e:  # a bad parameter value: the instance cannot step
             self._failed = f"parameters {self.params}: {e}"

@@ -496,3 +496,28 @@ def test_c_host_embeds_the_fmu(built, tmp_path, preload):
     assert data.shape == (STEPS + 1, 3)
     np.testing.assert_allclose(data[:, 0], np.arange(STEPS + 1) * STEP, rtol=0, atol=1e-15)
     np.testing.assert_allclose(data[:, 1:], probes, rtol=1e-12, atol=1e-15)
+
+
+def test_fmu_whose_case_has_no_solid_fails_to_instantiate_cleanly(built, tmp_path):
+    """An FMU whose resources hold a case without a solid (tampered with after the build): fmi2Instantiate fails
+    with the reason in the log, as an FmuError for the coupler, and the host process goes on."""
+    import zipfile
+    from coupler.fmu_participant import FmuError, FmuParticipant
+    bad = tmp_path / "nosolid.fmu"
+    with zipfile.ZipFile(built["plate"]) as src, zipfile.ZipFile(bad, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "resources/case.json":
+                raw = json.loads(data)
+                raw.pop("solid")
+                raw["probes"] = {}
+                data = json.dumps(raw).encode()
+            dst.writestr(item, data)
+    p = FmuParticipant(bad)
+    with pytest.raises(FmuError, match=r"fmi2Instantiate failed: .*case\.json: \[case\]: the case declares no "
+                                       r"participant: add a \[solid\]"):
+        p.initialise()
+    p.close()
+    ok = Instance(built["plate"], "after")  # the process and the FMU library still work
+    ok.step()
+    ok.close()
