@@ -202,6 +202,24 @@ class SolidSlave(Fmi2Slave):
         self._real_inputs = {v.value_reference for v in self.vars.values()
                              if isinstance(v, Real) and v.causality in (Fmi2Causality.input, Fmi2Causality.parameter)}
         self._n_inputs = 2 * len(self.fx)
+        # fast paths of getReal/setReal for the coupler's many interface values: all real values as one vector in
+        # value-reference order, assembled with numpy (checked against the variables' own getters here)
+        self._is_real = np.array([isinstance(v, Real) for v in self.vars.values()])
+        self._first_input = len(self._names)
+        values = self._real_vector()
+        slow = np.array([float(v.getter()) if isinstance(v, Real) else np.nan for v in self.vars.values()])
+        if not np.array_equal(values[self._is_real], slow[self._is_real]):
+            raise RuntimeError("solid FMU: the real-value vector does not follow the declared variables")
+
+    def _real_vector(self) -> np.ndarray:
+        """Every real variable's value at its value reference (integer variables: NaN)."""
+        d = self.diag
+        return np.concatenate([
+            [self.params[k] for k in self._names],
+            np.column_stack([self.fx, self.fy]).ravel(),
+            np.column_stack([self.pos[:, 0], self.pos[:, 1], self.vel[:, 0], self.vel[:, 1]]).ravel(),
+            self.probe,
+            [self._time, np.nan, d["kinetic_energy"], d["strain_energy"]]])
 
     def _set_parameter(self, name: str, value: float) -> None:
         if self._initialised:
@@ -284,6 +302,13 @@ class SolidSlave(Fmi2Slave):
 
     # value references: an unknown one is an error message, never an exception (see the module docstring)
     def set_real(self, vrs, values):
+        k = np.asarray(vrs, dtype=np.int64) - self._first_input
+        if len(k) == len(values) and len(k) and k.min() >= 0 and k.max() < self._n_inputs:  # loads only
+            v = np.asarray(values, dtype=np.float64)
+            x = k % 2 == 0
+            self.fx[k[x] // 2] = v[x]
+            self.fy[k[~x] // 2] = v[~x]
+            return
         for vr, value in zip(vrs, values):
             if vr not in self._real_inputs:
                 self._refuse(f"setReal: value reference {vr} is not a real input or parameter of this FMU (its "
@@ -294,6 +319,9 @@ class SolidSlave(Fmi2Slave):
             self.vars[vr].setter(value)
 
     def get_real(self, vrs):
+        v = np.asarray(vrs, dtype=np.int64)
+        if len(v) and v.min() >= 0 and v.max() < len(self._is_real) and self._is_real[v].all():
+            return self._real_vector()[v].tolist()
         out = []
         for vr in vrs:
             var = self.vars.get(vr)

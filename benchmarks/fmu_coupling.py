@@ -1,0 +1,94 @@
+"""What driving the solid as an FMU costs: the elastic gate coupled with the solid service and with the solid FMU
+(fmpy in the coupler's process), and the time of the solid's share of one coupling iteration.
+
+    python benchmarks/fmu_coupling.py [--end-time 0.01] [--dx 0.00125] [--repeats 2]
+
+Runs cases/elastic_gate.toml (default resolution, implicit coupling as the case says, the first `--end-time`
+seconds) with `sphfsi run`'s default transport, the fluid and the solid as ZeroMQ services, and with
+`--solid fmu` (the fluid still a service), alternately `--repeats` times each, and reports the ratio of the
+smallest wall times, FMU / service (target: at most 1.05). The FMU run's time includes building and extracting the
+FMU. Then times the solid's calls of one implicit iteration (interface_kinematics, set_interface_loads, save,
+restore; mean of 200) through the FMU and through the service.
+Appends to benchmarks/results/fmu_coupling.jsonl and rewrites benchmarks/results/fmu_coupling.md.
+"""
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import coupler  # noqa: E402,F401  (limits BLAS threads before numpy loads)
+from coupler.runner import run_case  # noqa: E402
+from coupler.services import remote_participants  # noqa: E402
+from sphcore.case import load_case  # noqa: E402
+
+
+def solid_exchange(p, reps: int) -> float:
+    """Mean seconds of the solid's calls in one implicit coupling iteration."""
+    x, _ = p.interface_kinematics()
+    loads = 0.0 * x
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        p.save()
+        p.set_interface_loads(loads)
+        p.interface_kinematics()
+        p.restore()
+    return (time.perf_counter() - t0) / reps
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--end-time", type=float, default=0.01)
+    ap.add_argument("--dx", type=float, default=None)
+    ap.add_argument("--repeats", type=int, default=2)
+    args = ap.parse_args()
+    case_path = ROOT / "cases" / "elastic_gate.toml"
+    overrides = [f"case.end_time={args.end_time!r}"] + ([f"numerics.dx={args.dx!r}"] if args.dx else [])
+    case, raw = load_case(case_path, overrides)
+    walls = {"service": [], "fmu": []}
+    steps = {}
+    for _ in range(args.repeats):
+        for solid in ("service", "fmu"):
+            out = Path(tempfile.mkdtemp(prefix=f"bench_fmu_{solid}_"))
+            t0 = time.perf_counter()
+            summary = run_case(case, raw, str(case_path), out, quiet=True, transport="zmq", solid=solid)
+            walls[solid].append(time.perf_counter() - t0)
+            steps[solid] = summary["steps"]
+            print(solid, f"{walls[solid][-1]:.2f} s", summary["steps"], "steps", flush=True)
+            if solid == "fmu":
+                fmu_path = out / "solid.fmu"
+    reps = 200
+    from coupler.fmu_participant import FmuParticipant
+    with FmuParticipant(fmu_path) as p:
+        p.initialise()
+        n = p.interface_size()
+        fmu_exchange = solid_exchange(p, reps)
+    with remote_participants(["solid"], raw, str(case_path)) as (solid,):
+        solid.initialise()
+        service_exchange = solid_exchange(solid, reps)
+    best = {k: min(v) for k, v in walls.items()}
+    record = {"date": time.strftime("%Y-%m-%d %H:%M"), "case": "elastic_gate", "end_time": args.end_time,
+              "dx": case.numerics.dx, "scheme": case.coupling_settings.scheme, "repeats": args.repeats,
+              "service_s": walls["service"], "fmu_s": walls["fmu"], "ratio": best["fmu"] / best["service"],
+              "steps": steps, "interface_particles": n, "solid_iteration_fmu_ms": 1000 * fmu_exchange,
+              "solid_iteration_service_ms": 1000 * service_exchange}
+    res = ROOT / "benchmarks" / "results"
+    res.mkdir(parents=True, exist_ok=True)
+    with open(res / "fmu_coupling.jsonl", "a") as f:
+        f.write(json.dumps(record) + "\n")
+    md = (f"{record['date']}: elastic gate, dx = {record['dx']:g} m, {record['scheme']} coupling, first "
+          f"{args.end_time:g} s, fluid as a ZeroMQ service: solid service {best['service']:.1f} s, solid FMU "
+          f"{best['fmu']:.1f} s (best of {args.repeats}), ratio FMU / service {record['ratio']:.3f}; the solid's "
+          f"calls of one implicit iteration ({n} interface particles: save, set loads, kinematics, restore) "
+          f"{record['solid_iteration_fmu_ms']:.2f} ms through the FMU, {record['solid_iteration_service_ms']:.2f} ms "
+          f"through the service\n")
+    (res / "fmu_coupling.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
