@@ -9,6 +9,12 @@ the calls, and knows nothing of SPH:
 - `Implicit`: per window, the same exchange repeated from saved states until the interface displacement the
   solid returns agrees with the one the fluid was given, to a relative tolerance; the next guess comes from a
   fixed-point acceleration (coupler/acceleration.py: constant relaxation, Aitken, IQN-ILS).
+  The fluid receives the end-of-window positions x_{n+1} and the window's mean velocity (x_{n+1} - x_n) / dt:
+  the boundary then moves by exactly what the solid moved, and the fluid's wall condition, whose pressure
+  answers the wall velocity divided by dt, does not see the solid's vibration within the window. With the
+  solid's end-of-window (instantaneous) velocity, the gate's high-frequency modes, sampled once per window,
+  fed pressure spikes that blew the coupled elastic gate up (coarse run: solid speeds 0.02 -> 2-3 m/s between
+  0.065 and 0.075 s, breakdown at 0.196 s; with the mean velocity: smooth through the same interval).
 """
 import math
 
@@ -117,7 +123,8 @@ class Implicit(_Coupled):
         steps = 0
         n = x.size
         for k in range(1, self.max_iterations + 1):
-            self.fluid.set_interface_kinematics(x, v)
+            # the fluid gets the window's mean velocity, not the end-of-window one (module docstring)
+            self.fluid.set_interface_kinematics(x, (x - x_n) / dt)
             steps += sum(self.fluid.advance(t_next).values())
             loads = self.fluid.interface_loads()
             self.solid.set_interface_loads(loads)

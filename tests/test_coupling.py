@@ -68,6 +68,30 @@ def test_implicit_gate_moves_downstream_and_converges():
     assert len(records) == 6 and all(r["converged"] == 1 for r in records)
 
 
+def test_implicit_fluid_moves_the_structure_with_the_window_mean_velocity():
+    """The fluid's structure particles end the window where the solid's interface is (to the coupling tolerance)
+    and carry the window's mean velocity, not the solid's instantaneous end-of-window velocity."""
+    case, _ = load_case(GATE, COARSE)
+    solid, fluid = build_participants(case, str(GATE))
+    solid.initialise()
+    fluid.initialise()
+    s = make_scheme(case, [solid, fluid])
+    s.advance(0.002)
+    x_n, _ = solid.interface_kinematics()
+    t_n = s.t
+    s.advance(0.003)
+    structure = fluid._structure()
+    x_1, v_1 = solid.interface_kinematics()
+    dt = s.t - t_n
+    assert np.allclose(structure.v, (structure.x - x_n) / dt, rtol=1e-12, atol=1e-12)
+    assert np.linalg.norm(x_1 - x_n) > 0
+    # the positions the fluid used are the last guess, the solid's answer to it within the tolerance
+    mismatch = np.linalg.norm(structure.x - x_1) / np.linalg.norm(x_1 - s._x0)
+    assert mismatch == pytest.approx(s.last_residual, rel=1e-9) and mismatch <= 1e-4
+    # the end-of-window velocity of the solid is not what the fluid was given (the gate vibrates within a window)
+    assert not np.allclose(structure.v, v_1, rtol=1e-6, atol=1e-9)
+
+
 def test_structure_without_interface_is_bad_input():
     from sphcore.case import CaseError
     case, _ = load_case(GATE, COARSE + ["solid.blocks.0.min=[1.0, 0.001]", "solid.blocks.0.max=[1.005, 0.08]",
