@@ -44,9 +44,16 @@ def gate_validation(case: Case, columns, data) -> dict:
     err_y = py / ref_y - 1.0
     checks = {"peak_x_within_5_percent": abs(err_x) <= 0.05, "peak_time_within_0.02_s": abs(ptx - ref_tx) <= 0.02,
               "peak_y_within_15_percent": abs(err_y) <= 0.15}
+    # for comparison (not a pass criterion): the published enhanced ISPH-SPH simulation of the same experiment
+    isph_x, isph_tx = _peak(*curve(GATE_X_ISPH))
+    isph_y, _ = _peak(*curve(GATE_Y_ISPH))
     return {"kind": "elastic_gate",
             "reference": {"source": "Antoci, Gallati & Sibilla 2007, experiment", "peak_x_m": ref_x,
                           "peak_x_time_s": ref_tx, "peak_y_m": ref_y},
+            "comparison": {"source": "Khayyer et al. 2018, enhanced ISPH-SPH", "peak_x_m": isph_x,
+                           "peak_x_time_s": isph_tx, "peak_y_m": isph_y,
+                           "its_peak_x_rel_error_vs_experiment": isph_x / ref_x - 1.0,
+                           "measured_peak_x_rel_to_it": px / isph_x - 1.0},
             "measured": {"peak_x_m": px, "peak_x_time_s": ptx, "peak_y_m": py, "peak_y_time_s": pty,
                          "peak_x_rel_error": err_x, "peak_y_rel_error": err_y,
                          "peak_x_time_error_s": ptx - ref_tx},
