@@ -9,12 +9,19 @@ the calls, and knows nothing of SPH:
 - `Implicit`: per window, the same exchange repeated from saved states until the interface displacement the
   solid returns agrees with the one the fluid was given, to a relative tolerance; the next guess comes from a
   fixed-point acceleration (coupler/acceleration.py: constant relaxation, Aitken, IQN-ILS).
-  The fluid receives the end-of-window positions x_{n+1} and the window's mean velocity (x_{n+1} - x_n) / dt:
-  the boundary then moves by exactly what the solid moved, and the fluid's wall condition, whose pressure
-  answers the wall velocity divided by dt, does not see the solid's vibration within the window. With the
-  solid's end-of-window (instantaneous) velocity, the gate's high-frequency modes, sampled once per window,
-  fed pressure spikes that blew the coupled elastic gate up (coarse run: solid speeds 0.02 -> 2-3 m/s between
-  0.065 and 0.075 s, breakdown at 0.196 s; with the mean velocity: smooth through the same interval).
+  The fluid receives the end-of-window positions x_{n+1} and the solid's mean velocity over the window's last
+  half, u = (x_{n+1} - x_{n+1/2}) / (dt/2) (the solid advances to the window's middle, reports, then to its end).
+  The fluid's wall condition makes its pressure answer the wall's velocity change over dt, i.e. the added-mass
+  pressure rho d (u^{n+1} - u^n) / dt; which velocity it is given decides the stability of the coupled system:
+  - the solid's instantaneous end-of-window velocity samples the gate's high-frequency modes (and the
+    central-difference integrator's step-to-step alternation) once per window; on the coarse elastic gate solid
+    speeds grew 0.02 -> 2-3 m/s between 0.065 and 0.075 s and the run broke down at 0.196 s;
+  - the mean over the whole window, (x_{n+1} - x_n)/dt, filters those but lags half a window: for an interface
+    particle of mass m and added mass mu m the discrete loop gives F_{n+1} = -mu / (2 + mu) F_n, a window-to-window
+    alternation that barely decays when mu >> 1 (default gate: the interface force alternated -220 / +340 N/m
+    around its 66 N/m mean at 0.14 s);
+  - the mean over the last half gives F_{n+1} = -(mu/4) / (1 + 3 mu/4) F_n, at most 1/3, and still averages over
+    many solid sub-steps.
 """
 import math
 
@@ -109,6 +116,7 @@ class Implicit(_Coupled):
         self.tolerance = tolerance
         self.max_iterations = max_iterations
         self._x0 = None
+        self._u_last = None
 
     def window(self, t_next: float) -> int:
         self.solid.save()
@@ -117,29 +125,34 @@ class Implicit(_Coupled):
         if self._x0 is None:
             self._x0 = x_n.copy()
         dt = t_next - self.t
-        # first guess: the structure carried across the window with its current velocity
-        x, v = x_n + dt * v_n, v_n.copy()
+        t_mid = self.t + 0.5 * dt
+        # first guess: the structure carried across the window with its late velocity of the last window
+        u = v_n.copy() if self._u_last is None else self._u_last
+        x = x_n + dt * u
         self.acceleration.start_window()
         steps = 0
         n = x.size
         for k in range(1, self.max_iterations + 1):
-            # the fluid gets the window's mean velocity, not the end-of-window one (module docstring)
-            self.fluid.set_interface_kinematics(x, (x - x_n) / dt)
+            self.fluid.set_interface_kinematics(x, u)
             steps += sum(self.fluid.advance(t_next).values())
             loads = self.fluid.interface_loads()
             self.solid.set_interface_loads(loads)
+            steps += sum(self.solid.advance(t_mid).values())
+            x_mid, _ = self.solid.interface_kinematics()
             steps += sum(self.solid.advance(t_next).values())
-            x_t, v_t = self.solid.interface_kinematics()
+            x_t, _ = self.solid.interface_kinematics()
+            u_t = (x_t - x_mid) / (t_next - t_mid)      # the late-window velocity (module docstring)
             # relative residual of the interface displacement (from the reference configuration)
             scale = max(float(np.linalg.norm(x_t - self._x0)), 1e-12 * math.sqrt(n))
             residual = float(np.linalg.norm(x_t - x)) / scale
             if residual <= self.tolerance or k == self.max_iterations:
                 break
-            guess = self.acceleration.update(np.concatenate([x.ravel(), v.ravel()]),
-                                             np.concatenate([x_t.ravel(), v_t.ravel()]))
-            x, v = guess[:n].reshape(x.shape), guess[n:].reshape(v.shape)
+            guess = self.acceleration.update(np.concatenate([x.ravel(), u.ravel()]),
+                                             np.concatenate([x_t.ravel(), u_t.ravel()]))
+            x, u = guess[:n].reshape(x.shape), guess[n:].reshape(u.shape)
             self.solid.restore()
             self.fluid.restore()
+        self._u_last = u_t
         self.last_loads = np.asarray(loads)
         self.last_iterations, self.last_residual = k, residual
         self._records.append({"window": self.windows + 1, "t": t_next, "iterations": k, "residual": residual,

@@ -68,28 +68,77 @@ def test_implicit_gate_moves_downstream_and_converges():
     assert len(records) == 6 and all(r["converged"] == 1 for r in records)
 
 
-def test_implicit_fluid_moves_the_structure_with_the_window_mean_velocity():
-    """The fluid's structure particles end the window where the solid's interface is (to the coupling tolerance)
-    and carry the window's mean velocity, not the solid's instantaneous end-of-window velocity."""
-    case, _ = load_case(GATE, COARSE)
-    solid, fluid = build_participants(case, str(GATE))
-    solid.initialise()
-    fluid.initialise()
-    s = make_scheme(case, [solid, fluid])
-    s.advance(0.002)
-    x_n, _ = solid.interface_kinematics()
-    t_n = s.t
-    s.advance(0.003)
-    structure = fluid._structure()
-    x_1, v_1 = solid.interface_kinematics()
-    dt = s.t - t_n
-    assert np.allclose(structure.v, (structure.x - x_n) / dt, rtol=1e-12, atol=1e-12)
-    assert np.linalg.norm(x_1 - x_n) > 0
-    # the positions the fluid used are the last guess, the solid's answer to it within the tolerance
-    mismatch = np.linalg.norm(structure.x - x_1) / np.linalg.norm(x_1 - s._x0)
-    assert mismatch == pytest.approx(s.last_residual, rel=1e-9) and mismatch <= 1e-4
-    # the end-of-window velocity of the solid is not what the fluid was given (the gate vibrates within a window)
-    assert not np.allclose(structure.v, v_1, rtol=1e-6, atol=1e-9)
+class _PrescribedSolid:
+    """A solid whose interface moves as x(t) = x0 + A sin(omega t) whatever the loads (a stand-in that makes the
+    fixed point of every window known exactly)."""
+    kind = "solid"
+
+    def __init__(self):
+        self.t, self.A, self.omega, self.x0 = 0.0, np.array([[1e-3, 2e-4], [3e-4, -1e-3]]), 300.0, np.zeros((2, 2))
+
+    def x(self, t):
+        return self.x0 + self.A * np.sin(self.omega * t)
+
+    def interface_kinematics(self):
+        return self.x(self.t), self.A * self.omega * np.cos(self.omega * self.t)
+
+    def set_interface_loads(self, forces):
+        pass
+
+    def advance(self, t):
+        self.t = t
+        return {"solid": 1}
+
+    def save(self):
+        self._saved = self.t
+
+    def restore(self):
+        self.t = self._saved
+
+
+class _RecordingFluid:
+    kind = "fluid"
+
+    def __init__(self):
+        self.t, self.received = 0.0, []
+
+    def set_interface_kinematics(self, x, v):
+        self.received.append((self.t, x.copy(), v.copy()))
+
+    def advance(self, t):
+        self.t = t
+        return {"fluid": 1}
+
+    def interface_loads(self):
+        return np.zeros((2, 2))
+
+    def time_step(self):
+        return 2e-4
+
+    def save(self):
+        self._saved = self.t
+
+    def restore(self):
+        self.t = self._saved
+        self.received.pop()
+
+
+def test_implicit_fluid_gets_end_positions_and_the_late_window_velocity():
+    """Per window the fluid ends with the solid's end-of-window positions and the solid's mean velocity over the
+    window's last half, (x(t1) - x(t1 - dt/2)) / (dt/2), not its instantaneous velocity (coupler/coupling.py)."""
+    from coupler.acceleration import make_acceleration
+    solid, fluid = _PrescribedSolid(), _RecordingFluid()
+    s = Implicit(solid, fluid, make_acceleration("iqn_ils", initial_omega=0.5), tolerance=1e-10, max_iterations=20)
+    dt = 2e-4
+    s.advance(5 * dt)
+    assert s.windows == 5 and len(fluid.received) == 5
+    for k, (t0, x, v) in enumerate(fluid.received):
+        t1 = (k + 1) * dt
+        assert t0 == pytest.approx(k * dt)
+        assert np.allclose(x, solid.x(t1), rtol=0, atol=1e-12)
+        late = (solid.x(t1) - solid.x(t1 - dt / 2)) / (dt / 2)
+        assert np.allclose(v, late, rtol=0, atol=1e-9)
+        assert not np.allclose(v, solid.A * solid.omega * np.cos(solid.omega * t1), rtol=0, atol=1e-6)
 
 
 def test_structure_without_interface_is_bad_input():
