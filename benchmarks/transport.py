@@ -4,7 +4,9 @@ interface exchange.
     python benchmarks/transport.py [--end-time 0.01] [--dx 0.00125]
 
 Runs cases/elastic_gate.toml (default resolution, the first `--end-time` seconds) with --transport inprocess and
-with --transport zmq, back to back, and reports the wall-time ratio (target: at most 1.03). Then times the
+with --transport zmq, back to back, and reports the wall-time ratio (target: at most 1.03), also without the
+start-up (building and initialising the participants: launching the services and their handshake for ZeroMQ,
+timed separately the same way) which a short benchmark window overweights. Then times the
 exchange of one coupling iteration over ZeroMQ on the same case: interface_kinematics from the solid,
 set_interface_kinematics and interface_loads on the fluid, set_interface_loads on the solid (mean of 200).
 Appends to benchmarks/results/transport.jsonl and rewrites benchmarks/results/transport.md.
@@ -40,9 +42,16 @@ def main():
         summary = run_case(case, raw, str(case_path), out, quiet=True, transport=transport)
         walls[transport] = time.perf_counter() - t0
         print(transport, f"{walls[transport]:.2f} s", summary["steps"], "steps", flush=True)
+    from coupler.runner import build_participants
+    t0 = time.perf_counter()
+    for p in build_participants(case, str(case_path)):
+        p.initialise()
+    start = {"inprocess": time.perf_counter() - t0}
+    t0 = time.perf_counter()
     with remote_participants(["solid", "fluid"], raw, str(case_path)) as (solid, fluid):
         solid.initialise()
         fluid.initialise()
+        start["zmq"] = time.perf_counter() - t0
         n = solid.interface_size()
         t0 = time.perf_counter()
         reps = 200
@@ -54,14 +63,19 @@ def main():
         exchange = (time.perf_counter() - t0) / reps
     record = {"date": time.strftime("%Y-%m-%d %H:%M"), "case": "elastic_gate", "end_time": args.end_time,
               "dx": case.numerics.dx, "inprocess_s": walls["inprocess"], "zmq_s": walls["zmq"],
-              "ratio": walls["zmq"] / walls["inprocess"], "interface_particles": n,
+              "ratio": walls["zmq"] / walls["inprocess"], "startup_inprocess_s": start["inprocess"],
+              "startup_zmq_s": start["zmq"],
+              "ratio_without_startup": (walls["zmq"] - start["zmq"]) / (walls["inprocess"] - start["inprocess"]),
+              "interface_particles": n,
               "exchange_ms": 1000 * exchange}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)
     with open(res / "transport.jsonl", "a") as f:
         f.write(json.dumps(record) + "\n")
     md = (f"{record['date']}: elastic gate, dx = {record['dx']:g} m, first {args.end_time:g} s: in-process "
-          f"{record['inprocess_s']:.1f} s, ZeroMQ {record['zmq_s']:.1f} s, ratio {record['ratio']:.3f}; one "
+          f"{record['inprocess_s']:.1f} s, ZeroMQ {record['zmq_s']:.1f} s, ratio {record['ratio']:.3f}; start-up "
+          f"in-process {start['inprocess']:.2f} s, ZeroMQ {start['zmq']:.2f} s, ratio without it "
+          f"{record['ratio_without_startup']:.3f}; one "
           f"interface exchange ({n} particles, 4 requests) {record['exchange_ms']:.2f} ms\n")
     (res / "transport.md").write_text(md)
     print(md)
