@@ -30,6 +30,7 @@ and the next doStep is refused with fmi2Discard (pythonfmu 0.7 reports a False d
     has), or of a parameter after initialisation; getReal/getInteger of an unknown value reference returns NaN/0;
   - an unstable solid, or parameters the case rejects: every later step fails (the state is the failed one).
 """
+import ctypes
 import io
 import json
 import math
@@ -53,8 +54,10 @@ STATE_FORMAT = "sphfsi-solid-fmu-state-1"
 
 # pythonfmu 0.7's native loader (findClass) releases a borrowed reference to the slave module's namespace each
 # time an FMU is instantiated; without a reference taken back per instance, the second instance of an FMU in one
-# process finds the namespace freed. Each instance keeps one here (a few bytes per instantiation).
-_NAMESPACE_REFS = []
+# process finds the namespace freed. Each instance gives one back with Py_IncRef, owned by nobody: the loader
+# has already dropped it. (Holding the compensating references in a list inside the same namespace made a cycle:
+# at interpreter exit, clearing the namespace freed the list, the list's references and with them the namespace
+# while it was being cleared, an intermittent "corrupted double-linked list" abort of `fmpy simulate`.)
 
 
 def material_parameters(raw: dict) -> list[str]:
@@ -121,7 +124,7 @@ class SolidSlave(Fmi2Slave):
         super().__init__(**kwargs)
         module = sys.modules.get(type(self).__module__)
         if module is not None:
-            _NAMESPACE_REFS.append(vars(module))
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
         if self.resources is None:
             raise RuntimeError("the solid FMU needs its resources folder (case.json)")
         path = Path(self.resources) / CASE_FILE

@@ -119,8 +119,13 @@ class SolidSolver:
         forces = np.asarray(forces, dtype=np.float64)
         if not np.isfinite(forces).all():
             raise ValueError("external forces contain non-finite values")
-        self.f_ext[:] = 0.0
-        self.f_ext[np.asarray(indices)] = forces
+        f_ext = np.zeros_like(self.f_ext)
+        f_ext[np.asarray(indices)] = forces
+        if np.array_equal(f_ext, self.f_ext):
+            # the same loads again (an FMU host passes its inputs at every step): nothing changes, and refreshing
+            # would re-evaluate the velocity-dependent terms mid-integration
+            return
+        self.f_ext[:] = f_ext
         self._refresh_acceleration()
 
     def kinematics(self, indices=None):

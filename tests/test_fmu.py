@@ -40,10 +40,12 @@ def reference(overrides, loads=None):
     p = SolidParticipant(case, "reference")
     p.initialise()
     probes, kin = [p.probe_values()], [p.interface_kinematics()]
-    for k in range(1, STEPS + 1):
+    t = 0.0
+    for _ in range(STEPS):
         if loads is not None:
             p.set_interface_loads(loads)
-        p.advance(k * STEP)
+        t += STEP       # the communication points as the host makes them (Instance.step)
+        p.advance(t)
         probes.append(p.probe_values())
         kin.append(p.interface_kinematics())
     return np.array(probes), kin
