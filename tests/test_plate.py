@@ -88,7 +88,10 @@ def test_interrupted_run_exits_130_and_keeps_its_output(tmp_path):
     out = tmp_path / "interrupted"
     args = [sys.executable, "-m", "coupler.cli", "run", str(PLATE), "--out", str(out), "--quiet",
             "--set", "numerics.dx=0.0025", "--set", "output.interval=0.002"]
-    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a suite started in the background inherits an ignored SIGINT (the shell's rule for background jobs): the
+    # run under test gets the default disposition, as when started from a terminal
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:  # wait until a few frames are on disk
@@ -106,7 +109,7 @@ def test_interrupted_run_exits_130_and_keeps_its_output(tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "interrupted"
     data = np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1)
-    assert len(data) > 50
+    assert len(data) >= 50     # the 50 rows waited for (header excluded) were kept
     with h5py.File(out / "result.h5", "r") as f:
         assert len(f["time"]) >= 2
 

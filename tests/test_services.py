@@ -356,7 +356,9 @@ except KeyboardInterrupt:
 def test_killed_or_interrupted_coupler_takes_its_services_along(tmp_path, mode):
     script = tmp_path / "coupler.py"
     script.write_text(COUPLER.format(root=str(ROOT), mode=mode))
-    coupler = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    # default SIGINT disposition even when the suite runs in the background (which ignores SIGINT)
+    coupler = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         pid = int(coupler.stdout.readline())
         assert process_alive(pid)
