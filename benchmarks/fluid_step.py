@@ -10,7 +10,6 @@ of the cost per step between sizes (target: no faster than N^1.1). Appends to be
 and rewrites benchmarks/results/fluid_step.md.
 """
 import argparse
-import json
 import math
 import platform
 import sys
@@ -26,6 +25,7 @@ import numpy as np  # noqa: E402
 
 from fluid_service.scene import build_solver  # noqa: E402
 from sphcore.case import load_case  # noqa: E402
+from results_io import record_result  # noqa: E402  (benchmarks/, beside this script)
 
 
 def measure(n, steps):
@@ -63,12 +63,8 @@ def main():
     for a, b in zip(rows, rows[1:]):
         b["exponent_vs_previous"] = math.log(b["seconds_per_step"] / a["seconds_per_step"]) / \
             math.log(b["fluid_particles"] / a["fluid_particles"])
-    out = ROOT / "benchmarks" / "results"
-    out.mkdir(parents=True, exist_ok=True)
     record = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.machine(), "threads": numba.get_num_threads(),
               "rows": rows}
-    with open(out / "fluid_step.jsonl", "a") as f:
-        f.write(json.dumps(record) + "\n")
     lines = ["| fluid particles | boundary particles | s/step | particle-steps/s | PPE share | PPE iterations | "
              "cost exponent vs previous |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -76,7 +72,8 @@ def main():
         lines.append(f"| {r['fluid_particles']} | {r['boundary_particles']} | {r['seconds_per_step']:.4f} | "
                      f"{r['particle_steps_per_s']:.3g} | {100 * r['ppe_share']:.0f} % | "
                      f"{r['ppe_iterations_mean']:.1f} | {'-' if e is None else f'{e:.2f}'} |")
-    (out / "fluid_step.md").write_text(f"{record['date']}, {record['threads']} numba threads\n\n" + "\n".join(lines) + "\n")
+    record_result("fluid_step", record,
+                  f"{record['date']}, {record['threads']} numba threads\n\n" + "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -12,7 +12,6 @@ restore; mean of 200) through the FMU and through the service.
 Appends to benchmarks/results/fmu_coupling.jsonl and rewrites benchmarks/results/fmu_coupling.md.
 """
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -25,6 +24,7 @@ import coupler  # noqa: E402,F401  (limits BLAS threads before numpy loads)
 from coupler.runner import run_case  # noqa: E402
 from coupler.services import remote_participants  # noqa: E402
 from sphcore.case import load_case  # noqa: E402
+from results_io import record_result  # noqa: E402  (benchmarks/, beside this script)
 
 
 def solid_exchange(p, reps: int) -> float:
@@ -76,17 +76,13 @@ def main():
               "service_s": walls["service"], "fmu_s": walls["fmu"], "ratio": best["fmu"] / best["service"],
               "steps": steps, "interface_particles": n, "solid_iteration_fmu_ms": 1000 * fmu_exchange,
               "solid_iteration_service_ms": 1000 * service_exchange}
-    res = ROOT / "benchmarks" / "results"
-    res.mkdir(parents=True, exist_ok=True)
-    with open(res / "fmu_coupling.jsonl", "a") as f:
-        f.write(json.dumps(record) + "\n")
     md = (f"{record['date']}: elastic gate, dx = {record['dx']:g} m, {record['scheme']} coupling, first "
           f"{args.end_time:g} s, fluid as a ZeroMQ service: solid service {best['service']:.1f} s, solid FMU "
           f"{best['fmu']:.1f} s (best of {args.repeats}), ratio FMU / service {record['ratio']:.3f}; the solid's "
           f"calls of one implicit iteration ({n} interface particles: save, set loads, kinematics, restore) "
           f"{record['solid_iteration_fmu_ms']:.2f} ms through the FMU, {record['solid_iteration_service_ms']:.2f} ms "
           f"through the service\n")
-    (res / "fmu_coupling.md").write_text(md)
+    record_result("fmu_coupling", record, md)
     print(md)
 
 

@@ -7,7 +7,6 @@ particle-steps per second, with numba's thread count. Run it before and after a 
 and compare the ratio within one run of each.
 """
 import argparse
-import json
 import os
 import platform
 import sys
@@ -21,6 +20,7 @@ import numba  # noqa: E402
 
 from solid_service.scene import build_solver  # noqa: E402
 from sphcore.case import load_case  # noqa: E402
+from results_io import record_result  # noqa: E402  (benchmarks/, beside this script)
 
 
 def measure(per_thickness: int, steps: int) -> dict:
@@ -46,9 +46,7 @@ def main():
     rows = [measure(n, args.steps) for n in (8, 16, 32)]
     record = {"label": args.label, "time": time.strftime("%Y-%m-%d %H:%M:%S"), "threads": numba.get_num_threads(),
               "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(), "rows": rows}
-    out = ROOT / "benchmarks" / "results" / "solid_step.jsonl"
-    with open(out, "a") as f:
-        f.write(json.dumps(record) + "\n")
+    out = record_result("solid_step", record)
     for r in rows:
         print(f"{r['per_thickness']:3d}/T  {r['particles']:6d} particles  {r['us_per_step']:9.1f} us/step  "
               f"{r['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s")

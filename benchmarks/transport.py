@@ -12,7 +12,6 @@ set_interface_kinematics and interface_loads on the fluid, set_interface_loads o
 Appends to benchmarks/results/transport.jsonl and rewrites benchmarks/results/transport.md.
 """
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -25,6 +24,7 @@ import coupler  # noqa: E402,F401  (limits BLAS threads before numpy loads)
 from coupler.runner import run_case  # noqa: E402
 from coupler.services import remote_participants  # noqa: E402
 from sphcore.case import load_case  # noqa: E402
+from results_io import record_result  # noqa: E402  (benchmarks/, beside this script)
 
 
 def main():
@@ -68,16 +68,12 @@ def main():
               "ratio_without_startup": (walls["zmq"] - start["zmq"]) / (walls["inprocess"] - start["inprocess"]),
               "interface_particles": n,
               "exchange_ms": 1000 * exchange}
-    res = ROOT / "benchmarks" / "results"
-    res.mkdir(parents=True, exist_ok=True)
-    with open(res / "transport.jsonl", "a") as f:
-        f.write(json.dumps(record) + "\n")
     md = (f"{record['date']}: elastic gate, dx = {record['dx']:g} m, first {args.end_time:g} s: in-process "
           f"{record['inprocess_s']:.1f} s, ZeroMQ {record['zmq_s']:.1f} s, ratio {record['ratio']:.3f}; start-up "
           f"in-process {start['inprocess']:.2f} s, ZeroMQ {start['zmq']:.2f} s, ratio without it "
           f"{record['ratio_without_startup']:.3f}; one "
           f"interface exchange ({n} particles, 4 requests) {record['exchange_ms']:.2f} ms\n")
-    (res / "transport.md").write_text(md)
+    record_result("transport", record, md)
     print(md)
 
 
