@@ -1,11 +1,10 @@
 """Case files: every bad input named in one line with exit status 2, by both `check` and `run`."""
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from sphcore.case import CaseError, load_case
+from sphfsi_cli import sphfsi
 
 ROOT = Path(__file__).resolve().parents[1]
 PLATE = ROOT / "cases" / "oscillating_plate.toml"
@@ -25,11 +24,6 @@ BAD = {
     "cfl above one": (["solid.cfl=1.5"], "solid.cfl = 1.5"),
     "two moduli": (["solid.material.youngs_modulus=2e6"], "give exactly one of youngs_modulus, bulk_modulus"),
 }
-
-
-def sphfsi(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "coupler.cli", *args], capture_output=True, text=True,
-                          cwd=cwd or ROOT, timeout=300)
 
 
 @pytest.mark.parametrize("command", ["check", "run"])

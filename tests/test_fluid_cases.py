@@ -2,8 +2,6 @@
 the bad inputs of a fluid scene. Resolutions are coarse here; `make validate` runs the default ones."""
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
@@ -15,22 +13,11 @@ from fluid_service.ppe import PressureSolver
 from fluid_service.shifting import FreeSurfaceShifting
 from fluid_service.solver import FluidModel, FluidSolver
 from sphcore.geometry import lattice_block
+from sphfsi_cli import run_case, sphfsi
 
 ROOT = Path(__file__).resolve().parents[1]
 TANK = ROOT / "cases" / "hydrostatic_tank.toml"
 DAM = ROOT / "cases" / "dam_break.toml"
-
-
-def sphfsi(*args, timeout=1200):
-    return subprocess.run([sys.executable, "-m", "coupler.cli", *args], capture_output=True, text=True, cwd=ROOT,
-                          timeout=timeout)
-
-
-def run_case(case, out, *overrides):
-    args = ["run", str(case), "--out", str(out), "--quiet"] + [a for o in overrides for a in ("--set", o)]
-    result = sphfsi(*args)
-    assert result.returncode == 0, result.stderr
-    return json.loads((out / "validation.json").read_text()), result
 
 
 def test_hydrostatic_tank_stays_at_rest(tmp_path):

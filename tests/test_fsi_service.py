@@ -8,6 +8,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from sphfsi_cli import run_case
 
 ROOT = Path(__file__).resolve().parents[1]
 GATE = ROOT / "cases" / "elastic_gate.toml"
@@ -20,11 +21,7 @@ def _services_running() -> list[str]:
 
 
 def _run(out, transport):
-    args = [sys.executable, "-m", "coupler.cli", "run", str(GATE), "--out", str(out), "--quiet",
-            "--transport", transport] + [a for o in COARSE for a in ("--set", o)]
-    result = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, timeout=900)
-    assert result.returncode == 0, result.stderr
-    return result
+    return run_case(GATE, out, *COARSE, options=["--transport", transport], timeout=900)[1]
 
 
 def test_gate_over_zeromq_opens_downstream_matches_in_process_and_leaves_nothing(tmp_path):

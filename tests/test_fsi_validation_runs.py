@@ -1,22 +1,16 @@
 """The coupled cases at their default resolution against the published curves (validation marker: `make validate`,
 about 20 minutes). Per case one test of what holds today and one of the issue's bound, which is not met today
 (README, Validation): the gate's is a strict expected failure, so that meeting it shows up."""
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from sphfsi_cli import run_case
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(case, out, *overrides):
-    args = [sys.executable, "-m", "coupler.cli", "run", str(ROOT / "cases" / case), "--out", str(out), "--quiet"]
-    args += [a for o in overrides for a in ("--set", o)]
-    result = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
-    assert result.returncode == 0, result.stderr
-    return json.loads((out / "validation.json").read_text())
+    return run_case(ROOT / "cases" / case, out, *overrides)[0]
 
 
 @pytest.fixture(scope="module")
