@@ -11,8 +11,9 @@ working, summed over all requests: run.json transport_costs) and each participan
 transports (in-process calls are timed alike), also without the
 start-up (building and initialising the participants: launching the services and their handshake for ZeroMQ,
 timed separately the same way) which a short benchmark window overweights. Then times the
-exchange of one coupling iteration over ZeroMQ on the same case: interface_kinematics from the solid,
-set_interface_kinematics and interface_loads on the fluid, set_interface_loads on the solid (mean of 200).
+exchange of one explicit coupling window over ZeroMQ on the same case, its advances taking no step:
+interface_kinematics from the solid, set_interface_kinematics, advance and interface_loads on the fluid,
+set_interface_loads and advance on the solid (mean of 200; the client sends them as 2 batched requests).
 Appends to benchmarks/results/transport.jsonl and rewrites benchmarks/results/transport.md.
 """
 import sys
@@ -49,14 +50,18 @@ def main():
         fluid.initialise()
         start["zmq"] = time.perf_counter() - t0
         n = solid.interface_size()
+        sent_before = sum(p.transport_stats()["requests"] for p in (solid, fluid))
         t0 = time.perf_counter()
         reps = 200
-        for _ in range(reps):
+        for _ in range(reps):   # an explicit window's calls, its advances taking no step (already at t = 0)
             x, v = solid.interface_kinematics()
             fluid.set_interface_kinematics(x, v)
+            fluid.advance(0.0)
             loads = fluid.interface_loads()
             solid.set_interface_loads(loads)
+            solid.advance(0.0)
         exchange = (time.perf_counter() - t0) / reps
+        exchange_requests = (sum(p.transport_stats()["requests"] for p in (solid, fluid)) - sent_before) / reps
     record = {"date": time.strftime("%Y-%m-%d %H:%M"), "case": "elastic_gate", "end_time": args.end_time,
               "dx": case.numerics.dx, "inprocess_s": walls["inprocess"], "zmq_s": walls["zmq"],
               "ratio": walls["zmq"] / walls["inprocess"], "repeats": args.repeats,
@@ -69,7 +74,7 @@ def main():
               "startup_zmq_s": start["zmq"],
               "ratio_without_startup": (walls["zmq"] - start["zmq"]) / (walls["inprocess"] - start["inprocess"]),
               "interface_particles": n,
-              "exchange_ms": 1000 * exchange}
+              "exchange_ms": 1000 * exchange, "exchange_requests": exchange_requests}
     md = (f"{record['date']}: elastic gate, dx = {record['dx']:g} m, first {args.end_time:g} s, fastest of "
           f"{args.repeats}: in-process {record['inprocess_s']:.1f} s, ZeroMQ {record['zmq_s']:.1f} s, ratio "
           f"{record['ratio']:.3f}; in that ZeroMQ run {requests} requests cost the transport {overhead:.2f} s "
@@ -79,7 +84,8 @@ def main():
           + "; start-up "
           f"in-process {start['inprocess']:.2f} s, ZeroMQ {start['zmq']:.2f} s, ratio without it "
           f"{record['ratio_without_startup']:.3f}; one "
-          f"interface exchange ({n} particles, 4 requests) {record['exchange_ms']:.2f} ms\n")
+          f"explicit window's exchange without steps ({n} particles, {exchange_requests:g} requests) "
+          f"{record['exchange_ms']:.2f} ms\n")
     record_result("transport", record, md)
     print(md)
 

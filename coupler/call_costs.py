@@ -14,26 +14,31 @@ from sphcore import wire
 
 
 class TransportStats:
-    """Per operation: requests, total round-trip time and the part of it the participant reported working on
-    them; round trip minus busy is what the transport cost."""
+    """Per operation: calls, their total time seen by the coupler and the part of it the participant reported
+    working on them; time minus busy is what the transport cost. `requests` counts round trips: one request may
+    carry several calls (a batch), and a call answered from what an earlier reply brought costs none."""
 
     def __init__(self):
         self.ops: dict[str, list] = {}
+        self.requests = 0
 
-    def add(self, op: str, round_trip: float, busy: float | None) -> None:
+    def add(self, op: str, round_trip: float, busy: float | None, requests: int = 1) -> None:
         entry = self.ops.setdefault(op, [0, 0.0, 0.0])
         entry[0] += 1
         entry[1] += round_trip
         entry[2] += round_trip if busy is None else min(float(busy), round_trip)
+        self.requests += requests
 
     def summary(self) -> dict:
-        """{"requests", "round_trip_s", "busy_s", "overhead_s", "overhead_per_request_ms", "by_operation"}."""
-        n = sum(e[0] for e in self.ops.values())
+        """{"requests", "calls", "round_trip_s", "busy_s", "overhead_s", "overhead_per_request_ms",
+        "by_operation": {op: {"calls", "round_trip_s", "busy_s"}}}."""
+        calls = sum(e[0] for e in self.ops.values())
         total = sum(e[1] for e in self.ops.values())
         busy = sum(e[2] for e in self.ops.values())
-        return {"requests": n, "round_trip_s": total, "busy_s": busy, "overhead_s": total - busy,
+        n = self.requests
+        return {"requests": n, "calls": calls, "round_trip_s": total, "busy_s": busy, "overhead_s": total - busy,
                 "overhead_per_request_ms": 1000.0 * (total - busy) / n if n else 0.0,
-                "by_operation": {op: {"requests": e[0], "round_trip_s": e[1], "busy_s": e[2]}
+                "by_operation": {op: {"calls": e[0], "round_trip_s": e[1], "busy_s": e[2]}
                                  for op, e in sorted(self.ops.items())}}
 
 

@@ -6,8 +6,14 @@
     p.advance(0.01); p.probe_values(); ...
     p.shutdown()                   # asks the service to exit (or p.close(): only drops the connection)
 
-RemoteParticipant offers the methods of coupler.participant.Participant and forwards each call as one request
-(sphcore.wire, docs/protocol.md). The constructor does the handshake: it checks the protocol version and the
+RemoteParticipant offers the methods of coupler.participant.Participant and forwards the calls as requests
+(sphcore.wire, docs/protocol.md). With a service that takes batches (all of this project's) it saves round
+trips without changing what the participant is asked, or in which order: the calls that answer nothing
+(set_interface_loads, set_interface_kinematics, save, restore) are held back and sent in one `batch` with the
+next request, and an `advance` brings back in the same batch the interface answers the coupler asks next
+(interface kinematics or loads, the fluid's time step: those it has asked for once, so a fluid without a
+structure is never asked for loads), which are then answered locally until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7, an implicit iteration 3
+instead of 10. An error in a held-back call (a setter's bad argument) is reported by the request it went with. The constructor does the handshake: it checks the protocol version and the
 service's kind and learns the service's capabilities; operations the participant behind the service lacks are
 hidden (hasattr(p, "status") is False for a participant without status(), as for the in-process object).
 
@@ -79,6 +85,7 @@ class Channel:
         self.monitor = None
         self.seq = 0
         self.stats = TransportStats()
+        self.last_round_trip = 0.0
         self._open()
 
     def _open(self) -> None:
@@ -121,9 +128,10 @@ class Channel:
         return lost
 
     def request(self, op: str, args=(), timeout: float | None = DEFAULT_TIMEOUT, process=None,
-                protocol: int | None = None) -> wire.Reply:
+                protocol: int | None = None, record: bool = True) -> wire.Reply:
         """Send op(*args), return the decoded reply (ok or error). Raises RemoteError on timeout, lost
-        connection, exited process (`process`: a subprocess.Popen of the service) or an unreadable reply."""
+        connection, exited process (`process`: a subprocess.Popen of the service) or an unreadable reply.
+        The round trip is kept in `last_round_trip` and, if `record`, added to `stats` under `op`."""
         if self.sock is None:
             self._open()
         self.seq += 1
@@ -167,7 +175,9 @@ class Channel:
         if reply.seq is not None and reply.seq != seq:
             raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: reply to request {reply.seq} "
                                                 f"received for request {seq} ('{op}')", self.endpoint)
-        self.stats.add(op, time.perf_counter() - sent, reply.busy)
+        self.last_round_trip = time.perf_counter() - sent
+        if record:
+            self.stats.add(op, self.last_round_trip, reply.busy)
         return reply
 
     def _fail(self, code: str, message: str) -> RemoteError:
@@ -176,8 +186,9 @@ class Channel:
 
 
 def raise_error(error: dict, who: str, endpoint: str, op: str):
-    """The exception matching an error reply, raised on the coupler side."""
+    """The exception matching an error reply, raised on the coupler side (a batch's error names its item)."""
     code, message = error["code"], error["message"]
+    op = error.get("op", op) if isinstance(error.get("op"), str) else op
     if code == wire.PARTICIPANT_FAILURE:
         raise ParticipantFailure(message, float(error.get("time", math.nan)))
     if code == wire.BAD_INPUT:
@@ -188,6 +199,23 @@ def raise_error(error: dict, who: str, endpoint: str, op: str):
     if code == wire.VERSION_MISMATCH:
         text = f"{who} at {endpoint} rejected this coupler's protocol version {wire.PROTOCOL_VERSION}: {message}"
     raise RemoteError(code, text, endpoint)
+
+
+# Answers an `advance` reply brings along (in the same batch), so that the coupler's questions after a step
+# need no round trip of their own; valid until the next state-changing operation (wire.STATE_CHANGING).
+FETCHED_WITH_ADVANCE = ("interface_kinematics", "interface_loads", "time_step")
+# Calls that answer nothing, held back and sent ahead of the next request (their effect comes before anything it
+# asks); an error in one is reported by that request.
+DEFERRED = ("set_interface_loads", "set_interface_kinematics", "save", "restore")
+
+
+def _fresh(value):
+    """A copy of an answer kept for reuse, so that a caller changing it in place changes nothing kept."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, list):
+        return [_fresh(v) for v in value]
+    return value
 
 
 def _points(a, name: str) -> np.ndarray:
@@ -212,6 +240,10 @@ class RemoteParticipant:
         self.long_timeout = long_timeout
         self.process = process
         self.who = f"{kind} service"
+        self.batching = False
+        self._pending: list[list] = []    # held-back setter calls [op, args]
+        self._answers: dict[str, list] = {}   # op -> [answer, service seconds not yet accounted]
+        self._fetched: list[str] = []         # answers the coupler has asked for (and got) after an advance
         self._channel = Channel(endpoint, self.who, context)
         try:
             info = self._call("handshake", timeout=timeout)
@@ -227,6 +259,9 @@ class RemoteParticipant:
         self.service_info = info
         self.service_pid = info.get("pid")
         self.capabilities = tuple(op for op in info["capabilities"] if op in wire.OPERATIONS)
+        # with a service that takes batches: calls that answer nothing wait for the next request, an advance
+        # brings back the interface answers (module docstring)
+        self.batching = "batch" in (info.get("service_operations") or ())
 
     # operations the served participant lacks are hidden, as they would be on the in-process object
     def __getattribute__(self, name):
@@ -245,10 +280,54 @@ class RemoteParticipant:
         return self._channel.stats.summary()
 
     def _call(self, op: str, *args, timeout="default"):
-        reply = self._channel.request(op, args, self.timeout if timeout == "default" else timeout, self.process)
+        timeout = self.timeout if timeout == "default" else timeout
+        if op in self._answers:   # brought by the last advance's reply, still valid
+            entry = self._answers[op]
+            value, busy = entry
+            entry[1] = 0.0        # the service's time on it counts once
+            self._channel.stats.add(op, busy, busy, requests=0)
+            return _fresh(value)
+        if op == "initialise":
+            self._pending.clear()
+        if op in wire.STATE_CHANGING:
+            self._answers.clear()
+        if self.batching and op in DEFERRED:
+            self._pending.append([op, list(args)])
+            return None
+        if self.batching and (self._pending or op == "advance"):
+            return self._batch(op, list(args), timeout)
+        reply = self._channel.request(op, args, timeout, self.process)
         if reply.ok:
+            if self.batching and op in FETCHED_WITH_ADVANCE and op not in self._fetched:
+                self._fetched.append(op)   # from now on it comes with every advance
             return reply.result
         raise_error(reply.error, self.who, self.endpoint, op)
+
+    def _batch(self, op: str, args: list, timeout):
+        """One round trip: the held-back setters, `op`, and after an advance the answers in FETCHED_WITH_ADVANCE.
+        Each call is accounted under its own operation; the transport's share goes to `op`."""
+        items = self._pending + [[op, args]]
+        main = len(items) - 1
+        fetched = self._fetched if op == "advance" else []
+        items += [[q, []] for q in fetched]
+        self._pending = []
+        reply = self._channel.request("batch", [items], timeout, self.process, record=False)
+        stats = self._channel.stats
+        if not reply.ok:
+            stats.add(op, self._channel.last_round_trip, None)
+            raise_error(reply.error, self.who, self.endpoint, op)
+        results = reply.result
+        if not (isinstance(results, list) and len(results) == len(items)
+                and all(isinstance(r, list) and len(r) == 2 and isinstance(r[1], (int, float)) for r in results)):
+            raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: malformed reply to a batch of "
+                                                f"{len(items)} requests", self.endpoint)
+        busy = [float(r[1]) for r in results]
+        for (item_op, _), b in zip(items[:main], busy):
+            stats.add(item_op, b, b, requests=0)
+        stats.add(op, self._channel.last_round_trip - sum(busy) + busy[main], busy[main])
+        for q, (value, b) in zip(fetched, results[main + 1:]):
+            self._answers[q] = [value, float(b)]
+        return results[main][0]
 
     # ------------------------------------------------------------------------------- participant operations
     def initialise(self) -> dict:

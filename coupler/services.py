@@ -139,6 +139,12 @@ def _points(value, name: str, op: str) -> np.ndarray:
     return a
 
 
+class _BatchItemFailed(Exception):
+    def __init__(self, op: str, index: int, cause: Exception):
+        super().__init__(str(cause))
+        self.op, self.index, self.cause = op, index, cause
+
+
 class Service:
     """The request handler of one service: holds at most one participant. handle(frames) -> reply bytes never
     raises (except BaseExceptions such as KeyboardInterrupt). `factory(case, source)` builds the participant
@@ -163,28 +169,35 @@ class Service:
             start = time.perf_counter()
             result = self.dispatch(req.op, req.args)
             return wire.encode_reply(req.seq, result, busy=time.perf_counter() - start)
-        except ServiceError as e:
-            return wire.encode_error(req.seq, e.code, str(e))
-        except ParticipantFailure as e:
-            return wire.encode_error(req.seq, wire.PARTICIPANT_FAILURE, str(e), time=e.time,
-                                     exception=type(e).__name__)
-        except CaseError as e:
-            return wire.encode_error(req.seq, wire.BAD_INPUT, str(e), exception=type(e).__name__)
-        except ValueError as e:
-            message = str(e) if self.source is None or str(e).startswith(self.source) else f"{self.source}: {e}"
-            return wire.encode_error(req.seq, wire.BAD_INPUT, message, exception=type(e).__name__)
-        except NotImplementedError as e:
-            return wire.encode_error(req.seq, wire.NOT_SUPPORTED, f"{req.op}: {e}", exception=type(e).__name__)
-        except wire.WireError as e:  # the result could not be encoded
-            return wire.encode_error(req.seq, wire.INTERNAL, f"{req.op}: result cannot be sent: {e}",
-                                     exception=type(e).__name__)
+        except _BatchItemFailed as failed:
+            return self._error_reply(req.seq, failed.op, failed.cause, item=failed.index)
         except Exception as e:
-            return wire.encode_error(req.seq, wire.INTERNAL, f"{req.op}: {type(e).__name__}: {e}",
-                                     exception=type(e).__name__)
+            return self._error_reply(req.seq, req.op, e)
+
+    def _error_reply(self, seq, op: str, e: Exception, item: int | None = None) -> bytes:
+        """The error reply for exception `e` raised by operation `op` (item `item` of a batch)."""
+        where = {} if item is None else {"op": op, "index": item}
+        if isinstance(e, ServiceError):
+            return wire.encode_error(seq, e.code, str(e), **where)
+        name = type(e).__name__
+        if isinstance(e, ParticipantFailure):
+            return wire.encode_error(seq, wire.PARTICIPANT_FAILURE, str(e), time=e.time, exception=name, **where)
+        if isinstance(e, CaseError):
+            return wire.encode_error(seq, wire.BAD_INPUT, str(e), exception=name, **where)
+        if isinstance(e, ValueError):
+            message = str(e) if self.source is None or str(e).startswith(self.source) else f"{self.source}: {e}"
+            return wire.encode_error(seq, wire.BAD_INPUT, message, exception=name, **where)
+        if isinstance(e, NotImplementedError):
+            return wire.encode_error(seq, wire.NOT_SUPPORTED, f"{op}: {e}", exception=name, **where)
+        if isinstance(e, wire.WireError):  # the result could not be encoded
+            return wire.encode_error(seq, wire.INTERNAL, f"{op}: result cannot be sent: {e}", exception=name,
+                                     **where)
+        return wire.encode_error(seq, wire.INTERNAL, f"{op}: {name}: {e}", exception=name, **where)
 
     def handshake_info(self) -> dict:
         return {"protocol": wire.PROTOCOL_VERSION, "kind": self.kind, "capabilities": list(self.capabilities),
-                "pid": os.getpid(), "initialised": self.participant is not None}
+                "service_operations": list(wire.CONTROL_OPERATIONS), "pid": os.getpid(),
+                "initialised": self.participant is not None}
 
     def dispatch(self, op: str, args: list):
         if op == "handshake":
@@ -194,6 +207,8 @@ class Service:
             return None
         if op == "initialise":
             return self._initialise(args)
+        if op == "batch":
+            return self._batch(args)
         if op not in wire.OPERATIONS:
             raise ServiceError(wire.UNKNOWN_OPERATION, f"no operation {op!r}; operations: {_ALL_OPERATIONS}")
         if op not in self.capabilities:
@@ -209,6 +224,30 @@ class Service:
         values = [_number(a, n, op) if n == "t" else _points(a, n, op) for a, n in zip(args, names)]
         result = getattr(self.participant, op)(*values)
         return list(result) if isinstance(result, tuple) else result
+
+    def _batch(self, args: list) -> list:
+        """Participant operations run in order in one round trip (docs/protocol.md, `batch`): [[result, busy]]
+        per item; the first failing item ends the batch (the items before it have taken effect)."""
+        if len(args) != 1 or not isinstance(args[0], list):
+            raise ServiceError(wire.BAD_MESSAGE, "batch takes 1 argument: a list of [op, args] requests")
+        items = args[0]
+        for index, item in enumerate(items):  # all well-formed before any takes effect
+            if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)
+                    and isinstance(item[1], list)):
+                raise ServiceError(wire.BAD_MESSAGE, f"batch item {index}: expected [op, args] with op a string "
+                                                     f"and args a list")
+            if item[0] not in wire.OPERATIONS or item[0] == "initialise":
+                raise ServiceError(wire.BAD_MESSAGE, f"batch item {index}: {item[0]!r} is not a participant "
+                                                     f"operation that a batch can carry")
+        results = []
+        for index, (op, op_args) in enumerate(items):
+            start = time.perf_counter()
+            try:
+                result = self.dispatch(op, op_args)
+            except Exception as e:
+                raise _BatchItemFailed(op, index, e) from None
+            results.append([result, time.perf_counter() - start])
+        return results
 
     def _initialise(self, args: list):
         if len(args) != 2 or not isinstance(args[0], dict) or not isinstance(args[1], str):

@@ -9,7 +9,8 @@ One message is one ZeroMQ frame: a msgpack map. Requests and replies share three
 
 A request adds `op` (str, the operation name) and `args` (list of positional arguments). A reply adds exactly
 one of `ok` (the operation's result) or `error` (a map: `code` str, `message` str, and for participant failures
-`time` float, the simulated time of the failed state; optionally `exception`, the class name behind the error),
+`time` float, the simulated time of the failed state; optionally `exception`, the class name behind the error,
+and for a failed item of a batch `op` and `index`, naming it),
 and optionally `busy` (float: the seconds the service spent on the request between reading and answering it, so
 the client can tell the transport's share of a round trip from the work).
 
@@ -71,8 +72,13 @@ OPERATIONS: dict[str, tuple[str, ...]] = {
     "step_records": (),
 }
 # Service operations: handshake (no arguments), initialise (args: raw case dict, source name; it builds the
-# participant, then calls its initialise()), shutdown (no arguments; the service exits after replying).
-CONTROL_OPERATIONS = ("handshake", "initialise", "shutdown")
+# participant, then calls its initialise()), shutdown (no arguments; the service exits after replying), batch
+# (one argument: a list of [op, args] participant requests, run in order in one round trip; the result is the
+# list of [result, busy] of each; the first failing item ends the batch with its error, which names it by
+# `op` and `index`).
+CONTROL_OPERATIONS = ("handshake", "initialise", "shutdown", "batch")
+# Operations after which a participant's state (hence its interface answers) may have changed.
+STATE_CHANGING = ("initialise", "set_interface_loads", "set_interface_kinematics", "advance", "restore")
 
 
 class WireError(Exception):
@@ -178,12 +184,15 @@ def encode_reply(seq: int | None, result: Any = None, busy: float | None = None)
 
 
 def encode_error(seq: int | None, code: str, message: str, time: float | None = None,
-                 exception: str | None = None) -> bytes:
+                 exception: str | None = None, op: str | None = None, index: int | None = None) -> bytes:
     error = {"code": code, "message": str(message)}
     if time is not None:
         error["time"] = float(time)
     if exception is not None:
         error["exception"] = exception
+    if op is not None:   # a batch's failing item: its operation and position
+        error["op"] = op
+        error["index"] = int(index)
     return encode({"protocol": PROTOCOL_VERSION, "type": REPLY, "seq": seq, "error": error})
 
 

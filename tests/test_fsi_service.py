@@ -33,7 +33,8 @@ def test_gate_over_zeromq_opens_downstream_matches_in_process_and_leaves_nothing
     # what the transport cost, per service: round trips, the services' own time on them, and the difference
     for kind in ("solid", "fluid"):
         cost = run["transport_costs"][kind]
-        assert cost["requests"] == sum(op["requests"] for op in cost["by_operation"].values()) > 10
+        assert cost["calls"] == sum(op["calls"] for op in cost["by_operation"].values()) > 10
+        assert cost["requests"] < 0.5 * cost["calls"]   # setters and interface answers travel with the advances
         assert 0 < cost["busy_s"] <= cost["round_trip_s"]
         assert cost["by_operation"]["advance"]["busy_s"] > 0.5 * cost["by_operation"]["advance"]["round_trip_s"]
     header = (tmp_path / "zmq" / "probes.csv").read_text().splitlines()[0].split(",")
@@ -52,9 +53,9 @@ def test_gate_over_zeromq_opens_downstream_matches_in_process_and_leaves_nothing
     # and the coupler made the same calls, timed in both (in-process: no transport overhead)
     local = json.loads((tmp_path / "inproc" / "run.json").read_text())["transport_costs"]
     for kind in ("solid", "fluid"):
-        remote_ops = {op: c["requests"] for op, c in run["transport_costs"][kind]["by_operation"].items()
+        remote_ops = {op: c["calls"] for op, c in run["transport_costs"][kind]["by_operation"].items()
                       if op != "handshake"}
-        assert {op: c["requests"] for op, c in local[kind]["by_operation"].items()} == remote_ops
+        assert {op: c["calls"] for op, c in local[kind]["by_operation"].items()} == remote_ops
         assert local[kind]["overhead_s"] == 0.0 and local[kind]["busy_s"] > 0
 
 

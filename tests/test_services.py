@@ -100,8 +100,11 @@ def test_remote_solid_gives_the_in_process_numbers(solid_service, plate):
         local.advance(0.008)
         _assert_same(np.asarray(local.probe_values()), first)
 
-        with pytest.raises(CaseError, match="interface"):  # ValueError in the participant -> bad input
-            remote.set_interface_loads(np.ones((x_remote.shape[0] + 3, 2)))
+        # ValueError in the participant -> bad input; the held-back setter is reported by the request it went with
+        remote.set_interface_loads(np.ones((x_remote.shape[0] + 3, 2)))
+        with pytest.raises(CaseError, match="interface"):
+            remote.advance(0.01)
+        assert remote.transport_stats()["by_operation"]["set_interface_loads"]["calls"] >= 1
         assert remote.advance(0.01)["solid_steps"] > 0  # still serving after the error
 
 
@@ -165,6 +168,38 @@ def test_bad_requests_get_error_codes_and_the_service_keeps_serving(solid_servic
         assert bad.startswith("bad.toml: numerics.dx = -1.0")  # the one line load_case would give
         info = _ask(sock, _req(31, "handshake"))["ok"]
         assert info["pid"] == solid_service.process.pid and solid_service.alive()
+    finally:
+        sock.close(linger=0)
+
+
+def test_batch_runs_its_items_in_order_and_names_the_one_that_fails(solid_service, plate):
+    _, raw = plate
+    sock = _raw(solid_service.endpoint)
+    try:
+        assert "batch" in _ask(sock, _req(1, "handshake"))["ok"]["service_operations"]
+        assert _ask(sock, _req(2, "initialise", raw, "plate.toml"))["ok"]
+        n = _ask(sock, _req(3, "interface_size"))["ok"]
+        loads = np.full((n, 2), 0.5)
+        reply = _ask(sock, _req(4, "batch", [["set_interface_loads", [loads]], ["advance", [0.001]],
+                                             ["probe_values", []], ["interface_kinematics", []]]))
+        results = reply["ok"]
+        assert [len(r) for r in results] == [2, 2, 2, 2] and all(r[1] >= 0 for r in results)
+        assert results[0][0] is None and results[1][0]["solid_steps"] > 0
+        assert sum(r[1] for r in results) <= reply["busy"]
+        alone = _ask(sock, _req(5, "probe_values"))["ok"]   # the batch's answers are the participant's own
+        np.testing.assert_array_equal(np.asarray(results[2][0]), np.asarray(alone))
+        # the failing item is named by op and index; those before it took effect, those after did not run
+        reply = _ask(sock, _req(6, "batch", [["advance", [0.002]], ["set_interface_loads", [np.ones((n + 1, 2))]],
+                                             ["advance", [0.003]]]))
+        assert reply["error"]["code"] == wire.BAD_INPUT and reply["error"]["op"] == "set_interface_loads"
+        assert reply["error"]["index"] == 1 and "interface" in reply["error"]["message"]
+        steps = _ask(sock, _req(7, "advance", 0.002))["ok"]
+        assert sum(steps.values()) == 0                     # already at 0.002: the first item had advanced
+        for seq, items in enumerate([[["handshake", []]], [["initialise", []]], [["advance"]], "advance",
+                                     [[1, []]]], start=8):
+            reply = _ask(sock, _req(seq, "batch", items))
+            assert reply["error"]["code"] == wire.BAD_MESSAGE and "batch" in reply["error"]["message"], items
+        assert "ok" in _ask(sock, _req(20, "advance", 0.004))   # still serving
     finally:
         sock.close(linger=0)
 
@@ -290,11 +325,15 @@ def test_error_replies_become_the_matching_exceptions(plate):
     with pytest.raises(ParticipantFailure) as e:
         remote.advance(0.5)
     assert e.value.time == 0.25 and str(e.value).startswith("solid unstable at step 3")
+    # save and restore answer nothing: they travel with the next request, which reports their errors
+    remote.save()
     with pytest.raises(CaseError, match="^fake.toml: cannot save here$"):
-        remote.save()
+        remote.diagnostics()
+    remote.restore()
     with pytest.raises(RemoteError) as e:
-        remote.restore()
+        remote.diagnostics()
     assert e.value.code == wire.INTERNAL and "KeyError" in str(e.value) and endpoint in str(e.value)
+    assert "restore" in str(e.value)
     with pytest.raises(RemoteUnsupported) as e:
         remote.interface_kinematics()
     assert isinstance(e.value, NotImplementedError) and e.value.code == wire.NOT_SUPPORTED

@@ -166,11 +166,13 @@ def test_transport_stats_split_round_trips_into_service_time_and_overhead():
     stats.add("advance", 1.0, 0.9)
     stats.add("save", 0.001, None)    # a reply without `busy` counts wholly as the service's
     stats.add("save", 0.002, 0.005)   # clock skew cannot make the overhead negative
+    stats.add("interface_loads", 0.0, 0.0, requests=0)   # answered from an earlier reply: no round trip
     s = stats.summary()
-    assert s["requests"] == 4 and s["round_trip_s"] == pytest.approx(3.003)
+    assert s["requests"] == 4 and s["calls"] == 5 and s["round_trip_s"] == pytest.approx(3.003)
     assert s["busy_s"] == pytest.approx(2.803) and s["overhead_s"] == pytest.approx(0.2)
     assert s["overhead_per_request_ms"] == pytest.approx(50.0)
-    assert s["by_operation"]["advance"] == {"requests": 2, "round_trip_s": 3.0, "busy_s": pytest.approx(2.8)}
+    assert s["by_operation"]["advance"] == {"calls": 2, "round_trip_s": 3.0, "busy_s": pytest.approx(2.8)}
+    assert s["by_operation"]["interface_loads"] == {"calls": 1, "round_trip_s": 0.0, "busy_s": 0.0}
 
 
 def test_timed_participant_times_operations_and_hides_nothing_more():
