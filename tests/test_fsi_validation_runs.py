@@ -1,6 +1,7 @@
 """The coupled cases at their default resolution against the published curves (validation marker: `make validate`,
-about 20 minutes). Per case one test of what holds today and one of the issue's bound, which is not met today
-(README, Validation): the gate's is a strict expected failure, so that meeting it shows up."""
+about 20 minutes). The baffle against the issue's bound; the gate one test of what holds today and one of the
+issue's bound, which is not met today (README, Validation): a strict expected failure, so that meeting it shows
+up."""
 from pathlib import Path
 
 import pytest
@@ -40,7 +41,8 @@ def test_default_resolution_elastic_gate_within_the_issue_bounds(gate):
 
 
 @pytest.mark.validation
-def test_default_resolution_elastic_baffle_as_measured(baffle):
-    # the issue's bound is 10 %; measured +10.3 % (README), too close to the bound for a strict expected failure
+def test_default_resolution_elastic_baffle_within_the_issue_bound(baffle):
+    # first peak within 10 % of the PFEM curve's 0.0483 m; measured -3.8 % (README)
     print("elastic baffle:", baffle["measured"])
-    assert abs(baffle["measured"]["first_peak_rel_error"]) < 0.15
+    assert abs(baffle["measured"]["first_peak_rel_error"]) < 0.10
+    assert baffle["passed"] and baffle["tolerance"] == 0.10

@@ -1,4 +1,5 @@
-"""The elastic gate's discrete solid against the elastica: a clamped cantilever under a large tip load.
+"""The coupled cases' discrete solids against beam theory: the elastic gate under a large tip load (elastica), the
+baffle under a small one (Timoshenko cantilever).
 
 The gate of cases/elastic_gate.toml (79 mm free, 5 mm thick, E = 12 MPa, nu = 0.4, 5 particles through its
 thickness), gravity off, heavily damped to its static state under a dead tip force P perpendicular to it, with
@@ -46,3 +47,25 @@ def test_gate_under_a_large_tip_load_matches_the_elastica():
     assert along / w == pytest.approx(1.0, abs=0.07)
     assert across / u == pytest.approx(1.0, abs=0.12)
     assert along < 0.9 * P * L ** 3 / (3.0 * EI)   # and well away from the linear answer
+
+
+def test_baffle_under_a_small_tip_load_matches_the_timoshenko_beam():
+    """The baffle of cases/elastic_baffle.toml (80 mm free above its clamp, 12 mm wide, E = 1 MPa, nu = 0) at its
+    case resolution (1 mm, 12 particles across), gravity off, damped to rest under a small tip force: the tip
+    deflection against the Timoshenko cantilever, P L^3 / 3EI + P L / (kappa G A), kappa = 5/6. Measured +2.7 %
+    (at 2 mm, 6 across: +7.2 %, the reason the case uses 1 mm)."""
+    E_b, T_b, L_b, P = 1.0e6, 0.012, 0.08, 2.0
+    EI_b, G_b = E_b * T_b ** 3 / 12.0, E_b / 2.0
+    # critically damped first mode (omega_1 = 1.875^2 sqrt(EI / (rho A L^4)) = 38 rad/s)
+    case, _ = load_case("cases/elastic_baffle.toml", ["case.gravity=[0.0, 0.0]", "solid.damping=76.0"])
+    assert case.solid.dx == 0.001
+    solver, _ = build_solver(case, "elastic_baffle")
+    X = solver.p.X
+    tip = np.where(X[:, 1] > X[:, 1].max() - 1e-9)[0]
+    assert len(tip) == 12
+    solver.set_external_force(tip, np.tile([P / len(tip), 0.0], (len(tip), 1)))
+    solver.advance_to(0.5)
+    assert np.abs(solver.p.v).max() < 1e-5          # at rest
+    deflection = (solver.p.x[tip] - X[tip]).mean(axis=0)[0]
+    beam = P * L_b ** 3 / (3.0 * EI_b) + P * L_b / (5.0 / 6.0 * G_b * T_b)
+    assert deflection / beam == pytest.approx(1.0, abs=0.04)
