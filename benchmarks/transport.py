@@ -5,8 +5,8 @@ interface exchange.
 
 Runs cases/elastic_gate.toml (default resolution, the first `--end-time` seconds) with --transport inprocess and
 with --transport zmq, alternating, `--repeats` times each (the machine is a shared virtual one: single runs
-scatter by +-10 %; the ratio is taken of the fastest run of each), and reports the wall-time ratio (target: at
-most 1.03), the transport's own cost inside the ZeroMQ runs (round trips minus the time the services reported
+scatter by +-10 % and more over a spell: the ratio is taken of the fastest run of each, and within each repeat's
+pair of back-to-back runs), and reports the wall-time ratio (target: at most 1.03), the transport's own cost inside the ZeroMQ runs (round trips minus the time the services reported
 working, summed over all requests: run.json transport_costs) and each participant's own time in both
 transports (in-process calls are timed alike), also without the
 start-up (building and initialising the participants: launching the services and their handshake for ZeroMQ,
@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import coupler  # noqa: E402,F401  (limits BLAS threads before numpy loads)
+import numpy as np  # noqa: E402
 from coupler.services import remote_participants  # noqa: E402
 from gate_runs import alternate_runs, fastest, gate_arguments, load_gate  # noqa: E402  (benchmarks/)
 from results_io import record_result  # noqa: E402  (benchmarks/, beside this script)
@@ -35,6 +36,7 @@ def main():
     runs = alternate_runs(case, raw, case_path, {"inprocess": {"transport": "inprocess"},
                                                  "zmq": {"transport": "zmq"}}, args.repeats, "bench_transport")
     walls = {k: fastest(v)[0] for k, v in runs.items()}
+    pair_ratios = [z[0] / i[0] for i, z in zip(runs["inprocess"], runs["zmq"])]
     best = fastest(runs["zmq"])[1]["transport_costs"]
     local = fastest(runs["inprocess"])[1]["transport_costs"]
     overhead = sum(c["overhead_s"] for c in best.values())
@@ -65,6 +67,8 @@ def main():
     record = {"date": time.strftime("%Y-%m-%d %H:%M"), "case": "elastic_gate", "end_time": args.end_time,
               "dx": case.numerics.dx, "inprocess_s": walls["inprocess"], "zmq_s": walls["zmq"],
               "ratio": walls["zmq"] / walls["inprocess"], "repeats": args.repeats,
+              # each repeat runs the two back to back: their ratio shares the machine's spell
+              "pair_ratios": pair_ratios, "median_pair_ratio": float(np.median(pair_ratios)),
               "inprocess_runs_s": [r[0] for r in runs["inprocess"]], "zmq_runs_s": [r[0] for r in runs["zmq"]],
               "in_run_requests": requests, "in_run_overhead_s": overhead,
               "in_run_overhead_share": overhead / walls["zmq"],
@@ -77,7 +81,9 @@ def main():
               "exchange_ms": 1000 * exchange, "exchange_requests": exchange_requests}
     md = (f"{record['date']}: elastic gate, dx = {record['dx']:g} m, first {args.end_time:g} s, fastest of "
           f"{args.repeats}: in-process {record['inprocess_s']:.1f} s, ZeroMQ {record['zmq_s']:.1f} s, ratio "
-          f"{record['ratio']:.3f}; in that ZeroMQ run {requests} requests cost the transport {overhead:.2f} s "
+          f"{record['ratio']:.3f}; ratio within each back-to-back pair "
+          + ", ".join(f"{r:.3f}" for r in pair_ratios) + f" (median {record['median_pair_ratio']:.3f})"
+          f"; in the fastest ZeroMQ run {requests} requests cost the transport {overhead:.2f} s "
           f"({100 * overhead / walls['zmq']:.1f} % of its wall time, {1000 * overhead / max(requests, 1):.2f} ms "
           f"each); the participants' own time in-process / as services: "
           + ", ".join(f"{k} {local[k]['busy_s']:.1f} / {best[k]['busy_s']:.1f} s" for k in sorted(best))
