@@ -5,10 +5,10 @@
 
 Runs cases/elastic_gate.toml (default resolution, implicit coupling as the case says, the first `--end-time`
 seconds) with `sphfsi run`'s default transport, the fluid and the solid as ZeroMQ services, and with
-`--solid fmu` (the fluid still a service), alternately `--repeats` times each (benchmarks/gate_runs.py), and reports the ratio of the
-smallest wall times, FMU / service (target: at most 1.05). The FMU run's time includes building and extracting the
-FMU. Then times the solid's calls of one implicit iteration (interface_kinematics, set_interface_loads, save,
-restore; mean of 200) through the FMU and through the service.
+`--solid fmu` (the fluid still a service), alternately `--repeats` times each (benchmarks/gate_runs.py), and
+reports the ratio of the smallest wall times, FMU / service (target: at most 1.05). The FMU run's time includes
+building and extracting the FMU. Then times the solid's calls of one implicit iteration (interface_kinematics,
+set_interface_loads, save, restore; mean of 200) through the FMU and through the service.
 Appends to benchmarks/results/fmu_coupling.jsonl and rewrites benchmarks/results/fmu_coupling.md.
 """
 import sys

@@ -5,13 +5,13 @@ interface exchange.
 
 Runs cases/elastic_gate.toml (default resolution, the first `--end-time` seconds) with --transport inprocess and
 with --transport zmq, alternating, `--repeats` times each (the machine is a shared virtual one: single runs
-scatter by +-10 % and more over a spell: the ratio is taken of the fastest run of each, and within each repeat's
-pair of back-to-back runs), and reports the wall-time ratio (target: at most 1.03), the transport's own cost inside the ZeroMQ runs (round trips minus the time the services reported
-working, summed over all requests: run.json transport_costs) and each participant's own time in both
-transports (in-process calls are timed alike), also without the
-start-up (building and initialising the participants: launching the services and their handshake for ZeroMQ,
-timed separately the same way) which a short benchmark window overweights. Then times the
-exchange of one explicit coupling window over ZeroMQ on the same case, its advances taking no step:
+scatter by +-10 % and more over a spell: the ratio is taken of the fastest run of each, and within each
+repeat's pair of back-to-back runs), and reports the wall-time ratio (target: at most 1.03), the transport's
+own cost inside the ZeroMQ runs (round trips minus the time the services reported working, summed over all
+requests: run.json transport_costs) and each participant's own time in both transports (in-process calls are
+timed alike), also without the start-up (building and initialising the participants: launching the services
+and their handshake for ZeroMQ, timed separately the same way) which a short benchmark window overweights.
+Then times the exchange of one explicit coupling window over ZeroMQ on the same case, its advances taking no step:
 interface_kinematics from the solid, set_interface_kinematics, advance and interface_loads on the fluid,
 set_interface_loads and advance on the solid (mean of 200; the client sends them as 2 batched requests).
 Appends to benchmarks/results/transport.jsonl and rewrites benchmarks/results/transport.md.

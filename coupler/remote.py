@@ -12,10 +12,13 @@ trips without changing what the participant is asked, or in which order: the cal
 (set_interface_loads, set_interface_kinematics, save, restore) are held back and sent in one `batch` with the
 next request, and an `advance` brings back in the same batch the interface answers the coupler asks next
 (interface kinematics or loads, the fluid's time step: those it has asked for once, so a fluid without a
-structure is never asked for loads), which are then answered locally until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7, an implicit iteration 3
-instead of 10. An error in a held-back call (a setter's bad argument) is reported by the request it went with. The constructor does the handshake: it checks the protocol version and the
-service's kind and learns the service's capabilities; operations the participant behind the service lacks are
-hidden (hasattr(p, "status") is False for a participant without status(), as for the in-process object).
+structure is never asked for loads), which are then answered locally until the next state-changing call. An
+explicit coupling window costs 2 round trips instead of 7, an implicit iteration 3 instead of 10. An error in
+a held-back call (a setter's bad argument) is reported by the request it went with.
+
+The constructor does the handshake: it checks the protocol version and the service's kind and learns the
+service's capabilities; operations the participant behind the service lacks are hidden (hasattr(p, "status")
+is False for a participant without status(), as for the in-process object).
 
 Errors: a participant failure in the service is raised here as coupler.participant.ParticipantFailure(message,
 time); bad input as sphcore.case.CaseError(message); everything else as RemoteError (code, message naming the
@@ -188,7 +191,8 @@ class Channel:
 def raise_error(error: dict, who: str, endpoint: str, op: str):
     """The exception matching an error reply, raised on the coupler side (a batch's error names its item)."""
     code, message = error["code"], error["message"]
-    op = error.get("op", op) if isinstance(error.get("op"), str) else op
+    if isinstance(error.get("op"), str):
+        op = error["op"]
     if code == wire.PARTICIPANT_FAILURE:
         raise ParticipantFailure(message, float(error.get("time", math.nan)))
     if code == wire.BAD_INPUT:

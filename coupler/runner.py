@@ -91,16 +91,15 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
     on Ctrl-C. solid "fmu": the solid is the case's solid FMU (built into out_dir/solid.fmu) driven through fmpy
     in this process (coupler.fmu_participant), whatever the transport of the others; None: as the case's
     [services] solid says ("fmu"), else "service"."""
-    case_wants_fmu = case.services is not None and case.services.solid == "fmu"
     if solid is None:
-        solid = "fmu" if case_wants_fmu else "service"
+        solid = "fmu" if case.services is not None and case.services.solid_is_fmu else "service"
     if transport not in TRANSPORTS:
         raise ValueError(f"unknown transport {transport!r}; choose one of {', '.join(TRANSPORTS)}")
     if solid not in SOLIDS:
         raise ValueError(f"unknown solid {solid!r}; choose one of {', '.join(SOLIDS)}")
     endpoints = dict(endpoints or {})
     if case.services is not None:
-        endpoints = {**{k: v for k, v in case.services.model_dump().items() if v and v != "fmu"}, **endpoints}
+        endpoints = {**case.services.endpoints(), **endpoints}
     kinds = scene_kinds(case)
     unused = sorted(set(endpoints) - set(kinds))
     if unused:

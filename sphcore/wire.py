@@ -10,9 +10,9 @@ One message is one ZeroMQ frame: a msgpack map. Requests and replies share three
 A request adds `op` (str, the operation name) and `args` (list of positional arguments). A reply adds exactly
 one of `ok` (the operation's result) or `error` (a map: `code` str, `message` str, and for participant failures
 `time` float, the simulated time of the failed state; optionally `exception`, the class name behind the error,
-and for a failed item of a batch `op` and `index`, naming it),
-and optionally `busy` (float: the seconds the service spent on the request between reading and answering it, so
-the client can tell the transport's share of a round trip from the work).
+and for a failed item of a batch `op` and `index`, naming it), and optionally `busy` (float: the seconds the
+service spent on the request between reading and answering it, so the client can tell the transport's share of
+a round trip from the work).
 
 Values: nil, bool, int (64-bit), float, str, bytes, lists and maps as msgpack has them. Tuples travel as lists.
 numpy scalars are sent as the Python number they hold. numpy arrays (bool, signed and unsigned integers,

@@ -241,6 +241,14 @@ class Services(Strict):
     solid: Annotated[str | None, BeforeValidator(_endpoint_or_fmu)] = None
     fluid: Endpoint | None = None
 
+    @property
+    def solid_is_fmu(self) -> bool:
+        return self.solid == "fmu"
+
+    def endpoints(self) -> dict[str, str]:
+        """kind -> endpoint of the services named here (the solid FMU is none)."""
+        return {k: v for k, v in self.model_dump().items() if v and v != "fmu"}
+
 
 class Probe(Strict):
     """A probe sampled every probe_interval into probes.csv.
