@@ -25,7 +25,8 @@ from results_io import record_result  # noqa: E402  (benchmarks/, beside this sc
 
 
 def solid_exchange(p, reps: int) -> float:
-    """Mean seconds of the solid's calls in one implicit coupling iteration."""
+    """Mean seconds of the solid's calls in one implicit coupling iteration (through a service: one batched round
+    trip, save and the setter travelling with interface_kinematics, restore with the next iteration's)."""
     x, _ = p.interface_kinematics()
     loads = 0.0 * x
     t0 = time.perf_counter()
