@@ -8,7 +8,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from sphfsi.core.case import CaseError
-from sphfsi.core.case.schema import Case
+from sphfsi.core.case.schema import Case, Services
 from sphfsi.core.protocol.contract import KINDS
 
 TRANSPORTS = ("zmq", "inprocess")
@@ -63,6 +63,7 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
     """Yield the scene's participants in the coupler's order; on leaving, every service launched or connected
     is shut down and the FMU freed, also on an error and on Ctrl-C."""
     kinds = scene_kinds(case)
+    liveness = (case.services or Services()).liveness()
     with ExitStack() as stack:
         by_kind = {}
         if solid == "fmu":
@@ -72,19 +73,20 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
             by_kind.update({p.kind: p for p in in_process(case, source, rest)})
         else:
             for kind, endpoint in endpoints.items():
-                by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source))
+                by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source, liveness))
             from sphfsi.coupler.launcher import remote_participants
-            launched = stack.enter_context(remote_participants([k for k in rest if k not in by_kind], raw, source))
+            launched = stack.enter_context(remote_participants([k for k in rest if k not in by_kind], raw, source,
+                                                               liveness=liveness))
             by_kind.update({p.kind: p for p in launched})
         yield [by_kind[k] for k in kinds]
 
 
 @contextmanager
-def _connected(kind: str, endpoint: str, raw: dict, source: str):
+def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict):
     """A service someone else started at `endpoint`; told to shut down after the run."""
     from sphfsi.coupler.remote import RemoteError, RemoteParticipant
     try:
-        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT)
+        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, **liveness)
     except RemoteError as e:
         raise CaseError(f"{source}: {kind} service at {endpoint}: {e}") from None
     remote.timeout = None      # a long solve on the other side is not a failure

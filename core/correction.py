@@ -28,7 +28,7 @@ def invert_or_identity(m00, m01, m10, m11):
     return m11 * inv, -m01 * inv, -m10 * inv, m00 * inv, True
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def invert_moments(M):
     """L_a = M_a^-1 for every particle, the identity where M_a is near-singular (splash, thin filaments).
 
@@ -46,7 +46,7 @@ def invert_moments(M):
     return L, ok
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def correction_matrices(pos_a, pos_b, vol_b, offsets, neighbours, gradw):
     """Correction matrix per query particle from a CSR neighbour list into source set b.
 
@@ -66,7 +66,7 @@ def correction_matrices(pos_a, pos_b, vol_b, offsets, neighbours, gradw):
     return invert_moments(M)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def first_order_gradient_weights(pos, vol, offsets, neighbours, gradw, L):
     """Per-pair gradient weights G_ab = V_b L_a gradW_ab, so that grad f_a = sum_b (f_b - f_a) G_ab (Eq. 13-14)."""
     n = offsets.shape[0] - 1
@@ -91,7 +91,7 @@ def _quadratic_basis(pos, a, b, h, p):
     p[4] = 0.5 * dy * dy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def second_order_gradient_weights(pos, vol, offsets, neighbours, wab, h, fallback):
     """Per-pair gradient weights exact for quadratic fields: weighted least squares of the Taylor expansion
     f_b - f_a = grad f . d + 1/2 d^T H d over the kernel support (weights V_b W_ab, d = r_b - r_a).

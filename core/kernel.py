@@ -48,7 +48,7 @@ def grad_w(dx, dy, h):
     return f * dx, f * dy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def pair_kernels(pos, offsets, neighbours, h):
     """Kernel value and gradient (w.r.t. the first particle) for every pair of a CSR neighbour list.
 

@@ -14,7 +14,7 @@ MAX_CELLS_PER_SOURCE = 64
 MAX_CELLS_FLOOR = 1 << 20
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _bin_sources(src, radius, x0, y0, nx, ny):
     """Counting sort of source particles into cells. Returns (cell_start, order)."""
     n = src.shape[0]
@@ -64,7 +64,7 @@ def _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self
     return m
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def _search(query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self):
     # two passes (count, then fill) so that the CSR arrays are allocated once, exactly
     nq = query.shape[0]

@@ -8,8 +8,10 @@
 
 `raw_case` is the second value of sphfsi.core.case.load_case (overrides applied), `source` the case file name.
 Keyword options (all optional, those of ServiceGroup): start_timeout [s] for a service to come up (60), timeout
-[s] per request (60), long_timeout [s] for initialise and advance (None: no limit; a dead service still ends the
-wait at once), stop_timeout [s] (5), log (a file for the services' output; default: inherited).
+[s] per request (60), long_timeout [s] for initialise (None: no limit; a dead or silent service still ends the
+wait), stop_timeout [s] (5), log (a file for the services' output; default: inherited), liveness (a dict of
+RemoteParticipant's heartbeat_interval, coupler_timeout, advance_timeout), max_message_bytes (the services'
+largest request).
 
 On leaving the block, normally, on an exception or on Ctrl-C, every service is asked to shut down; one that does
 not exit within `stop_timeout` seconds is terminated, then killed. The services cannot outlive the coupler process
@@ -88,7 +90,8 @@ class ServiceHandle:
     gone between the launch handshake and the RemoteParticipant's connection."""
 
     def __init__(self, kind: str, endpoint: str | None = None, *, python: str | None = None,
-                 env: dict | None = None, log=None, quiet: bool = True, context: zmq.Context | None = None):
+                 env: dict | None = None, log=None, quiet: bool = True, context: zmq.Context | None = None,
+                 max_message_bytes: int | None = None, coupler_timeout: float | None = None):
         if kind not in KINDS:  # fails here, before anything starts
             raise ValueError(f"unknown participant kind {kind!r} (expected one of {', '.join(KINDS)})")
         self.kind = kind
@@ -98,6 +101,8 @@ class ServiceHandle:
         self.log = log
         self.quiet = quiet
         self.context = context
+        self.max_message_bytes = max_message_bytes
+        self.coupler_timeout = coupler_timeout
         self.picked = endpoint is None
         self.endpoint = endpoint
         self.process = None
@@ -113,6 +118,10 @@ class ServiceHandle:
             cmd.append("--no-pdeathsig")
         if self.quiet:
             cmd.append("--quiet")
+        if self.max_message_bytes is not None:
+            cmd += ["--max-message-bytes", str(int(self.max_message_bytes))]
+        if self.coupler_timeout is not None:
+            cmd += ["--coupler-timeout", repr(float(self.coupler_timeout))]
         return cmd
 
     def _start(self) -> None:
@@ -216,12 +225,17 @@ class ServiceGroup:
 
     def __init__(self, *, start_timeout: float = DEFAULT_START_TIMEOUT, timeout: float | None = DEFAULT_TIMEOUT,
                  long_timeout: float | None = None, stop_timeout: float = DEFAULT_STOP_TIMEOUT,
-                 python: str | None = None, env: dict | None = None, log=None, quiet: bool = True):
+                 python: str | None = None, env: dict | None = None, log=None, quiet: bool = True,
+                 liveness: dict | None = None, max_message_bytes: int | None = None):
         self.start_timeout = start_timeout
         self.timeout = timeout
         self.long_timeout = long_timeout
         self.stop_timeout = stop_timeout
-        self.options = {"python": python, "env": env, "log": log, "quiet": quiet}
+        # heartbeat_interval, coupler_timeout, advance_timeout for the RemoteParticipants (their defaults if absent)
+        self.liveness = dict(liveness or {})
+        self.options = {"python": python, "env": env, "log": log, "quiet": quiet,
+                        "max_message_bytes": max_message_bytes,
+                        "coupler_timeout": self.liveness.get("coupler_timeout")}
         self.handles: list[ServiceHandle] = []
         self.remotes: list[RemoteParticipant] = []
 
@@ -236,7 +250,7 @@ class ServiceGroup:
         if handle.info is None:
             handle.wait_ready(self.start_timeout)
         remote = RemoteParticipant(handle.endpoint, handle.kind, raw_case, source, timeout=self.timeout,
-                                   long_timeout=self.long_timeout, process=handle.process)
+                                   long_timeout=self.long_timeout, process=handle.process, **self.liveness)
         self.remotes.append(remote)
         return remote
 
@@ -249,9 +263,15 @@ class ServiceGroup:
 
     def close(self) -> None:
         """Shut every service down; terminate, then kill those that do not exit within stop_timeout."""
+        # a service that stopped answering heartbeats cannot act on a shutdown request or on SIGTERM (a stopped
+        # process keeps them pending): killed at once
+        silent = {r.process for r in self.remotes if r.heartbeat is not None and r.heartbeat.problem()}
         for remote in self.remotes:
             remote.close()
         self.remotes = []
+        for handle in self.handles:
+            if handle.process in silent and handle.alive():
+                handle.process.kill()
         for handle in self.handles:  # all asked first, so that they exit side by side
             if handle.alive():
                 handle.shutdown(timeout=min(1.0, self.stop_timeout))

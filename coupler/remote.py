@@ -28,9 +28,11 @@ lost while waiting (service died or unreachable: "connection_lost"), the launche
 ("service_exited"), a protocol version or kind mismatch ("version_mismatch", "wrong_kind"). An operation the
 participant lacks or refuses is a RemoteUnsupported (a RemoteError and a NotImplementedError).
 
-Timeouts: `timeout` [s] bounds every request except initialise and advance, which wait `long_timeout` (None: no
-limit; the wait still ends as soon as the connection drops or, when `process` is given, the service process
-exits). After a timeout the socket is closed with linger 0 and recreated, so the next request starts clean.
+Timeouts: `timeout` [s] bounds every request except initialise and advance; initialise waits `long_timeout`
+(None: no limit), advance `advance_timeout` (None: ADVANCE_TIMEOUT_FACTOR times the slowest advance so far, at
+least ADVANCE_TIMEOUT_FLOOR). Any wait ends as soon as the connection drops, the service process exits (when
+`process` is given) or the service stops answering heartbeats for two intervals (code "unresponsive"; a thread
+of this client sends them every quarter of `heartbeat_interval`, coupler/heartbeat.py; None: no heartbeats). After a timeout the socket is closed with linger 0 and recreated, so the next request starts clean.
 
 Not thread-safe: one RemoteParticipant per thread.
 """
@@ -44,11 +46,17 @@ from zmq.utils.monitor import recv_monitor_message
 from sphfsi.core.case import CaseError
 from sphfsi.core.protocol import wire
 from sphfsi.core.protocol.contract import OPERATIONS, ParticipantFailure, points
+from sphfsi.core.protocol.service import DEFAULT_COUPLER_TIMEOUT
 from sphfsi.core.protocol.sockets import set_socket_options
 
 from .call_costs import TransportStats
+from .heartbeat import DEFAULT_INTERVAL, Heartbeat
 
 DEFAULT_TIMEOUT = 60.0   # [s] ordinary requests (numba may compile on a service's first call of an operation)
+# The advance timeout unless the case sets one: generous, from the advances measured so far (the first ones may
+# compile numba kernels, hence the floor); a service that computes without end is declared stuck after it
+ADVANCE_TIMEOUT_FLOOR = 300.0
+ADVANCE_TIMEOUT_FACTOR = 20.0
 _SLICE = 0.1             # [s] the longest wait between checks of the connection and of the service process
 
 
@@ -73,8 +81,9 @@ class Channel:
     """One REQ connection to a service endpoint: request() sends one request and waits for its reply.
     `who` names the service in messages ("solid service")."""
 
-    def __init__(self, endpoint: str, who: str = "service", context: zmq.Context | None = None):
+    def __init__(self, endpoint: str, who: str = "service", context: zmq.Context | None = None, secure=None):
         self.endpoint = endpoint
+        self.secure = secure   # callable(socket) setting CurveZMQ client options before connecting, or None
         self.who = who
         self.context = context or zmq.Context.instance()
         self.sock = None
@@ -87,6 +96,8 @@ class Channel:
     def _open(self) -> None:
         sock = self.context.socket(zmq.REQ)
         set_socket_options(sock)
+        if self.secure is not None:
+            self.secure(sock)
         monitor = sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
         try:
             sock.connect(self.endpoint)
@@ -124,10 +135,14 @@ class Channel:
         return lost
 
     def request(self, op: str, args=(), timeout: float | None = DEFAULT_TIMEOUT, process=None,
-                protocol: int | None = None, record: bool = True) -> wire.Reply:
+                protocol: int | None = None, record: bool = True, watch=None, label: str | None = None,
+                timeout_hint: str = "") -> wire.Reply:
         """Send op(*args), return the decoded reply (ok or error). Raises RemoteError on timeout, lost
-        connection, exited process (`process`: a subprocess.Popen of the service) or an unreadable reply.
-        The round trip is kept in `last_round_trip` and, if `record`, added to `stats` under `op`."""
+        connection, exited process (`process`: a subprocess.Popen of the service), a service that stopped
+        answering heartbeats (`watch`: its Heartbeat) or an unreadable reply; messages name the request by
+        `label` (default `op`; a batch names the participant operation it carries). The round trip is kept in
+        `last_round_trip` and, if `record`, added to `stats` under `op`."""
+        label = label or op
         if self.sock is None:
             self._open()
         self.seq += 1
@@ -146,15 +161,19 @@ class Channel:
                 if self.sock.poll(int(math.ceil(wait * 1000)), zmq.POLLIN):
                     answer = self.sock.recv()
                     break
-                if self._disconnected():
-                    raise self._fail("connection_lost", f"{self.who} at {self.endpoint}: connection lost while "
-                                                        f"waiting for the reply to '{op}'")
                 if process is not None and process.poll() is not None:
                     raise self._fail("service_exited", f"{self.who} at {self.endpoint} (pid {process.pid}) exited "
-                                                       f"with status {process.returncode} during '{op}'")
+                                                       f"with status {process.returncode} during '{label}'")
+                if self._disconnected():
+                    raise self._fail("connection_lost", f"{self.who} at {self.endpoint}: connection lost while "
+                                                        f"waiting for the reply to '{label}'")
+                problem = watch.problem() if watch is not None else None
+                if problem:
+                    raise self._fail("unresponsive", f"{self.who} at {self.endpoint} {problem}; the coupler was "
+                                                     f"waiting for the reply to '{label}'")
                 if deadline is not None and time.monotonic() >= deadline:
-                    raise self._fail("timeout", f"{self.who} at {self.endpoint} did not answer '{op}' within "
-                                                f"{timeout:g} s")
+                    raise self._fail("timeout", f"{self.who} at {self.endpoint} did not answer '{label}' within "
+                                                f"{timeout:g} s{timeout_hint}")
         except BaseException as e:  # also Ctrl-C: a REQ socket left waiting could not be used again
             if not isinstance(e, RemoteError) and self.sock is not None:
                 self.reset()
@@ -224,8 +243,9 @@ def _forwarder(op):
     def call(self, *args):
         if len(args) != len(names):
             raise TypeError(f"{op.name}() takes {len(names)} argument(s) ({', '.join(names)}), got {len(args)}")
-        values = [float(a) if kind == "number" else points(a, name) for a, (name, kind) in zip(args, op.args)]
-        answer = self._call(op.name, *values, timeout=self.long_timeout if op.long_running else "default")
+        values = [float(a) if kind == "number" else a if kind == "state" else points(a, name)
+                  for a, (name, kind) in zip(args, op.args)]
+        answer = self._call(op.name, *values, timeout="long" if op.long_running else "default")
         if op.answer == "kinematics":
             return tuple(answer)
         if op.answer == "number":
@@ -242,20 +262,25 @@ class RemoteParticipant:
 
     def __init__(self, endpoint: str, kind: str, raw_case: dict, source: str, *,
                  timeout: float | None = DEFAULT_TIMEOUT, long_timeout: float | None = None, process=None,
-                 context: zmq.Context | None = None):
+                 context: zmq.Context | None = None, heartbeat_interval: float | None = DEFAULT_INTERVAL,
+                 coupler_timeout: float = DEFAULT_COUPLER_TIMEOUT, advance_timeout: float | None = None,
+                 secure=None):
         self.endpoint = endpoint
         self.kind = kind
         self.raw_case = raw_case
         self.source = source
         self.timeout = timeout
         self.long_timeout = long_timeout
+        self.advance_timeout = advance_timeout   # None: ADVANCE_TIMEOUT_FACTOR x the slowest so far, at least
+        self.slowest_advance = 0.0               # ADVANCE_TIMEOUT_FLOOR
         self.process = process
+        self.heartbeat = None
         self.who = f"{kind} service"
         self.batching = False
         self._pending: list[list] = []    # held-back setter calls [op, args]
         self._answers: dict[str, list] = {}   # op -> [answer, service seconds not yet accounted]
         self._fetched: list[str] = []         # answers the coupler has asked for (and got) after an advance
-        self._channel = Channel(endpoint, self.who, context)
+        self._channel = Channel(endpoint, self.who, context, secure=secure)
         try:
             info = self._call("handshake", timeout=timeout)
             if not isinstance(info, dict) or not isinstance(info.get("capabilities"), list):
@@ -273,6 +298,9 @@ class RemoteParticipant:
         # with a service that takes batches: calls that answer nothing wait for the next request, an advance
         # brings back the interface answers (module docstring)
         self.batching = "batch" in (info.get("service_operations") or ())
+        if heartbeat_interval is not None and "heartbeat" in (info.get("service_operations") or ()):
+            self.heartbeat = Heartbeat(endpoint, self.who, interval=heartbeat_interval,
+                                       coupler_timeout=coupler_timeout, context=context, secure=secure)
 
     # operations the served participant lacks are hidden, as they would be on the in-process object
     def __getattribute__(self, name):
@@ -290,8 +318,31 @@ class RemoteParticipant:
         """What the requests to this service cost so far (TransportStats.summary); a client-side measure."""
         return self._channel.stats.summary()
 
+    def _timeout(self, op: str, timeout) -> tuple[float | None, str]:
+        """The wait for `op` and what to say when it runs out: "default" is the request timeout, "long" that of
+        a long-running operation: for advance the advance timeout, else `long_timeout`."""
+        if timeout == "default":
+            return self.timeout, ""
+        if timeout != "long":
+            return timeout, ""
+        if op != "advance":
+            return self.long_timeout, ""
+        if self.advance_timeout is not None:
+            return self.advance_timeout, " (the advance timeout, [services] advance_timeout)"
+        auto = max(ADVANCE_TIMEOUT_FLOOR, ADVANCE_TIMEOUT_FACTOR * self.slowest_advance)
+        return auto, (f" (the advance timeout: {ADVANCE_TIMEOUT_FACTOR:g} x its slowest advance so far, "
+                      f"{self.slowest_advance:.2f} s, at least {ADVANCE_TIMEOUT_FLOOR:g} s; set [services] "
+                      f"advance_timeout to change it)")
+
+    def _request(self, op: str, args, timeout, label: str | None = None, record: bool = True) -> wire.Reply:
+        timeout, hint = self._timeout(op, timeout)
+        reply = self._channel.request("batch" if label else op, args, timeout, self.process, record=record,
+                                      watch=self.heartbeat, label=label or op, timeout_hint=hint)
+        if op == "advance":
+            self.slowest_advance = max(self.slowest_advance, self._channel.last_round_trip)
+        return reply
+
     def _call(self, op: str, *args, timeout="default"):
-        timeout = self.timeout if timeout == "default" else timeout
         if op in self._answers:   # brought by the last advance's reply, still valid
             entry = self._answers[op]
             value, busy = entry
@@ -307,7 +358,7 @@ class RemoteParticipant:
             return None
         if self.batching and (self._pending or op == "advance"):
             return self._batch(op, list(args), timeout)
-        reply = self._channel.request(op, args, timeout, self.process)
+        reply = self._request(op, args, timeout)
         if reply.ok:
             if self.batching and op in FETCHED_WITH_ADVANCE and op not in self._fetched:
                 self._fetched.append(op)   # from now on it comes with every advance
@@ -322,7 +373,7 @@ class RemoteParticipant:
         fetched = self._fetched if op == "advance" else []
         items += [[q, []] for q in fetched]
         self._pending = []
-        reply = self._channel.request("batch", [items], timeout, self.process, record=False)
+        reply = self._request(op, [items], timeout, label=op, record=False)
         stats = self._channel.stats
         if not reply.ok:
             stats.add(op, self._channel.last_round_trip, None)
@@ -344,7 +395,7 @@ class RemoteParticipant:
     # (the others are made from the contract below the class)
     def initialise(self) -> dict:
         """Send the case; the service builds its participant from it and initialises it."""
-        return self._call("initialise", self.raw_case, self.source, timeout=self.long_timeout)
+        return self._call("initialise", self.raw_case, self.source, timeout="long")
 
     # ------------------------------------------------------------------------------------------- connection
     def shutdown(self, timeout: float = 2.0) -> bool:
@@ -359,6 +410,9 @@ class RemoteParticipant:
 
     def close(self) -> None:
         """Drop the connection (a service left without any coupler connection exits by itself)."""
+        if self.heartbeat is not None:
+            self.heartbeat.close()
+            self.heartbeat = None
         self._channel.close()
 
     def __enter__(self):

@@ -110,7 +110,7 @@ def block_normals(pos, lo, hi):
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def shepard_weights(pos_a, pos_b, offsets, nbrs, h):
     """Per-pair weights W_ab / sum_b W_ab (zero for a particle without neighbours)."""
     n = offsets.shape[0] - 1
@@ -129,7 +129,7 @@ def shepard_weights(pos_a, pos_b, offsets, nbrs, h):
     return out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def shepard_average(omega, field_b, offsets, nbrs):
     """(n_a, 2): sum_b omega_ab field_b, the Shepard average of a vector field over the neighbours."""
     n = offsets.shape[0] - 1
@@ -142,7 +142,7 @@ def shepard_average(omega, field_b, offsets, nbrs):
     return out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def fluid_side_normals(pos_w, pos_f, omega, offsets, nbrs):
     """Unit vectors from each boundary particle towards the Shepard centre of its fluid neighbours (zero for a
     particle without fluid neighbours)."""
@@ -162,7 +162,7 @@ def fluid_side_normals(pos_w, pos_f, omega, offsets, nbrs):
     return out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def neumann_rhs(pos_w, vel_w, acc_w, normal_w, pos_f, ustar_f, omega, offsets, nbrs, gravity, inv_dt):
     """Per boundary particle: sum_f omega_wf G_wf . (r_w - r_f), the right-hand side of the wall row divided by
     rho, with the pressure-gradient estimate G_wf = tangential part of (g - a_w) plus normal part of
@@ -186,7 +186,7 @@ def neumann_rhs(pos_w, vel_w, acc_w, normal_w, pos_f, ustar_f, omega, offsets, n
     return out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def pressure_forces(pos_w, p_w, vol_w, pos_f, p_f, vol_f, offsets, nbrs, h):
     """(n_w, 2): F_w = sum_f V_w V_f (P_w + P_f) grad_f W_fw, the reaction of the symmetric pair force of Eq. 8
     on the fluid (lists from neighbour_lists(pos_w, 2h, pos_f))."""

@@ -21,7 +21,7 @@ SPLASH = 3
 
 
 # elementwise and cheap: a threaded loop would cost more to compile and launch than it saves
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def ppe_weights(div_r):
     """alpha_a of the PPE row A_aa P_a + alpha_a sum_b A_ab P_b = alpha_a B_a (Eq. 20-21).
 
@@ -40,7 +40,7 @@ def ppe_weights(div_r):
     return alpha
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def surface_normals(grad_psi):
     """n_a = -grad psi_a / |grad psi_a| (Eq. 27); zero where grad psi vanishes (a symmetric support has no
     direction, and dividing by round-off would give an arbitrary unit vector)."""
@@ -56,7 +56,7 @@ def surface_normals(grad_psi):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _first_pass(div_r, n_neighbours, chi):
     n = div_r.shape[0]
     cls = np.empty(n, dtype=np.int8)
@@ -70,7 +70,7 @@ def _first_pass(div_r, n_neighbours, chi):
     return cls
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def _near_surface(cls, pos, normals, fs_index, cand_index, offsets, nbrs, normal_out):
     # candidates: interior particles; sources: the free-surface subset, searched within h
     for c in nb.prange(cand_index.shape[0]):

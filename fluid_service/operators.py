@@ -21,7 +21,7 @@ from sphfsi.core.kernel import grad_w, w
 ETA_FACTOR = 0.1
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def moment_matrix(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
     """out[a] += sum_b V_b gradW_ab (x) (r_b - r_a); its inverse is L_a (Eq. 13-14).
 
@@ -56,7 +56,7 @@ def _corrected(L, a, gx, gy):
     return L[a, 0, 0] * gx + L[a, 0, 1] * gy, L[a, 1, 0] * gx + L[a, 1, 1] * gy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def divergence(pos_a, vel_a, L_a, pos_b, vel_b, vol_b, offsets, nbrs, h, out):
     """out[a] += sum_b V_b (u_b - u_a) . (L_a gradW_ab)   (Eq. 7, corrected: exact for linear u)."""
     n = offsets.shape[0] - 1
@@ -74,7 +74,7 @@ def divergence(pos_a, vel_a, L_a, pos_b, vel_b, vol_b, offsets, nbrs, h, out):
         out[a] += s
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def scalar_gradient(pos_a, f_a, L_a, pos_b, f_b, vol_b, offsets, nbrs, h, out):
     """out[a] (n,2) += sum_b V_b (f_b - f_a) L_a gradW_ab   (Eq. 7, corrected)."""
     n = offsets.shape[0] - 1
@@ -95,7 +95,7 @@ def scalar_gradient(pos_a, f_a, L_a, pos_b, f_b, vol_b, offsets, nbrs, h, out):
         out[a, 1] += sy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def velocity_gradient(pos_a, vel_a, L_a, pos_b, vel_b, vol_b, offsets, nbrs, h, out):
     """out[a][i, j] += sum_b V_b (u_b - u_a)_i (L_a gradW_ab)_j, i.e. (grad u)_ij = du_i/dx_j."""
     n = offsets.shape[0] - 1
@@ -125,7 +125,7 @@ def velocity_gradient(pos_a, vel_a, L_a, pos_b, vel_b, vol_b, offsets, nbrs, h, 
         out[a, 1, 1] += s11
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def pressure_gradient(pos_a, p_a, pos_b, p_b, vol_b, offsets, nbrs, h, out):
     """out[a] (n,2) += sum_b V_b (p_a + p_b) gradW_ab   (Eq. 8).
 
@@ -149,7 +149,7 @@ def pressure_gradient(pos_a, p_a, pos_b, p_b, vol_b, offsets, nbrs, h, out):
         out[a, 1] += sy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def viscous_morris(pos_a, vel_a, rho_a, nu_a, pos_b, vel_b, rho_b, nu_b, vol_b, offsets, nbrs, h, out):
     """out[a] (n,2) += sum_b V_b (rho_a nu_a + rho_b nu_b)/rho_a (r_ab . gradW_ab)/(r_ab^2 + eta^2) (u_a - u_b)
 
@@ -178,7 +178,7 @@ def viscous_morris(pos_a, vel_a, rho_a, nu_a, pos_b, vel_b, rho_b, nu_b, vol_b, 
         out[a, 1] += sy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def laplacian(pos_a, f_a, pos_b, f_b, vol_b, offsets, nbrs, h, out):
     """out[a] += sum_b 2 V_b (r_ab . gradW_ab)/(r_ab^2 + eta^2) (f_a - f_b)   (Eq. 12), eta = 0.1 h.
 
@@ -201,7 +201,7 @@ def laplacian(pos_a, f_a, pos_b, f_b, vol_b, offsets, nbrs, h, out):
         out[a] += s
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def position_divergence(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
     """out[a] += -sum_b V_b r_ab . gradW_ab, the uncorrected div r: about 2 in a full 2-D kernel support,
     about 1 on a flat free surface (Eq. 20-21 and the particle classes of section 3)."""
@@ -219,7 +219,7 @@ def position_divergence(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
         out[a] += s
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def kernel_gradient_sum(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
     """out[a] (n,2) += sum_b V_b gradW_ab = grad psi_a (Eq. 28); it points into the fluid at a surface, so the
     outward normal is -grad psi/|grad psi| (Eq. 27, see free_surface.surface_normals)."""
@@ -238,7 +238,7 @@ def kernel_gradient_sum(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
         out[a, 1] += sy
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def mean_relative_position(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
     """out[a] (n,2) += sum_b V_b r_ab W_ab (Eq. 23): zero in a uniform distribution, pointing away from
     clusters of neighbours (the direction of the shift, Eq. 24)."""

@@ -41,7 +41,7 @@ class PPEError(RuntimeError):
 
 # --------------------------------------------------------------------------------------------- assembly
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, h, row_offset, col_offset, rows, cols, vals, start):
     """Off-diagonal COO triplets of Eq. 12 for query set a against source set b.
 

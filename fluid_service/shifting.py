@@ -47,7 +47,7 @@ def _capped(sx, sy, cap):
     return sx, sy
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def base_shift(rbar, h, eps):
     """Dr_a = eps * rbar_a (Eq. 24-25), capped at |Dr_a| <= 0.2 h. rbar: (n,2) over all source sets."""
     if not (eps > 0.0 and eps < math.inf):
@@ -62,7 +62,7 @@ def base_shift(rbar, h, eps):
     return dr
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def standard_shift(rbar, n_neighbours, h, eps):
     """The base shift wherever the particle has kernel neighbours (counted over all source sets), zero for
     splash particles, with no free-surface treatment: surface particles are pushed out of the fluid."""
@@ -74,7 +74,7 @@ def standard_shift(rbar, n_neighbours, h, eps):
     return dr
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def free_surface_shift(dr, cls, normal):
     """The paper's correction (Eq. 26-32): interior particles keep dr; FREE_SURFACE and NEAR_SURFACE particles
     keep only its tangential part dr (I - n (x) n); SPLASH particles get zero.
@@ -109,7 +109,7 @@ def free_surface_shift(dr, cls, normal):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def taylor_correct(dr, grad_p, grad_u, p, u):
     """First-order transfer to the shifted position (Eq. 22, 33): p' = p + grad p . dr and
     u'_i = u_i + (du_i/dx_j) dr_j, grad_u[a][i, j] = du_i/dx_j as from `operators.velocity_gradient`.

@@ -15,7 +15,7 @@ COEFFICIENT_MAX = 0.25
 
 
 # elementwise: not worth a threaded loop
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _sps_viscosity(grad_u, length):
     n = grad_u.shape[0]
     nu_t = np.empty(n)

@@ -15,7 +15,7 @@ import numba as nb
 from .tlsph import NON_FINITE, NON_POSITIVE_JACOBIAN, OK, accelerations, deformation_and_stress
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def _kick_drift(x, v, acc, free, dt, xi):
     damp = 1.0 / (1.0 + 0.5 * xi * dt)
     for i in nb.prange(x.shape[0]):
@@ -25,7 +25,7 @@ def _kick_drift(x, v, acc, free, dt, xi):
                 x[i, d] += dt * v[i, d]
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def _kick(v, acc, free, dt, xi):
     for i in nb.prange(v.shape[0]):
         if free[i]:
@@ -33,7 +33,7 @@ def _kick(v, acc, free, dt, xi):
                 v[i, d] += 0.5 * dt * (acc[i, d] - xi * v[i, d])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def run_steps(n_steps, dt, x, v, acc, free, vol, rho, offsets, nbrs, G, Ga, Gb, lam, mu, alpha, beta, c, h, xi,
               f_ext, gx, gy, F, sigma, P, C, work):
     """Advance n_steps steps of size dt in place. `work` is a length-1 array accumulating the stress work.

@@ -21,7 +21,7 @@ NON_POSITIVE_JACOBIAN = 1
 NON_FINITE = 2
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C):
     """F_a = sum_b (x_b - x_a) (x) G_ab (Eq. 36), Green-Lagrange E = (F^T F - I)/2 (Eq. 39, equal to
     (H^T + H + H^T H)/2 with H = F - I), Euler-Almansi e = F^-T E F^-1 (Eq. 38), plane-strain Hooke
@@ -109,7 +109,7 @@ def deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C):
     return -1, work
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, parallel=True, nogil=True)
 def accelerations(x, v, vol, rho, offsets, nbrs, Ga, Gb, P, C, alpha, beta, c, h, f_ext, gx, gy, acc):
     """du_a/dt = 1/(rho V_a) sum_b [ (P_a Ga_ab - P_b Gb_ab)                              stress, Eq. 44
                                     - rho Pi_ab / 2 (C_a Ga_ab - C_b Gb_ab) ]              viscosity, Eq. 41-43

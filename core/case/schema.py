@@ -65,6 +65,7 @@ class Output(Strict):
     interval: PositiveFloat
     probe_interval: PositiveFloat | None = None  # default: interval / 20
     progress_interval: PositiveFloat = 2.0  # wall-clock seconds between progress lines
+    checkpoint_interval: PositiveFloat | None = None  # simulated seconds between checkpoints; default: end_time / 20
 
 
 class ElasticMaterial(Strict):
@@ -262,6 +263,25 @@ class Services(Strict):
     solid = "fmu": the case's solid built as an FMU and driven through fmpy by the coupler (as `--solid fmu`)."""
     solid: Annotated[str | None, BeforeValidator(_endpoint_or_fmu)] = None
     fluid: Endpoint | None = None
+    # liveness (docs/protocol.md, heartbeat): the coupler pings each service every quarter of heartbeat_interval
+    # and takes one silent for two intervals as lost; a service exits after coupler_timeout without word from
+    # the coupler; an advance running longer than advance_timeout is declared stuck (default: 20 x the slowest
+    # advance so far, at least 300 s)
+    heartbeat_interval: Annotated[float, Field(ge=0.05, le=60.0)] = 1.0
+    coupler_timeout: Annotated[float, Field(gt=0.0, le=7 * 24 * 3600.0)] = 120.0
+    advance_timeout: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _timeout_after_heartbeats(self):
+        if self.coupler_timeout < 2.0 * self.heartbeat_interval:
+            raise ValueError(f"coupler_timeout ({self.coupler_timeout:g} s) must be at least two heartbeat "
+                             f"intervals ({2.0 * self.heartbeat_interval:g} s)")
+        return self
+
+    def liveness(self) -> dict:
+        """The heartbeat settings as RemoteParticipant takes them."""
+        return {"heartbeat_interval": self.heartbeat_interval, "coupler_timeout": self.coupler_timeout,
+                "advance_timeout": self.advance_timeout}
 
     @property
     def solid_is_fmu(self) -> bool:
@@ -269,7 +289,7 @@ class Services(Strict):
 
     def endpoints(self) -> dict[str, str]:
         """kind -> endpoint of the services named here (the solid FMU is none)."""
-        return {k: v for k, v in self.model_dump().items() if v and v != "fmu"}
+        return {k: getattr(self, k) for k in ("solid", "fluid") if getattr(self, k) and getattr(self, k) != "fmu"}
 
 
 class Probe(Strict):
@@ -396,3 +416,8 @@ class Case(Strict):
     @property
     def probe_interval(self) -> float:
         return self.output.probe_interval or self.output.interval / 20.0
+
+    @property
+    def checkpoint_interval(self) -> float:
+        """Simulated time between checkpoints (taken at the first output or probe instant from then on)."""
+        return self.output.checkpoint_interval or self.case.end_time / 20.0

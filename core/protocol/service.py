@@ -1,11 +1,15 @@
 """The service side of the protocol: one participant (solid or fluid) served over ZeroMQ.
 
-    serve(kind, endpoint, factory, parent_pid=None, idle_grace=2.0) -> int
-        Binds a REP socket at `endpoint` and answers requests (wire.py, docs/protocol.md) until told to shut down,
-        until its coupler has gone (every connection that completed a handshake closed and none came back within
-        `idle_grace` seconds), or until the process `parent_pid` has died (also Linux PR_SET_PDEATHSIG). Never
-        dies on a bad request: every request gets a reply, an error reply when it cannot be served.
+    serve(kind, endpoint, factory, parent_pid=None, idle_grace=2.0, coupler_timeout=120.0, ...) -> int
+        Binds a ROUTER socket at `endpoint` and answers requests (wire.py, docs/protocol.md) until told to shut
+        down, or until its coupler has gone: every connection that completed a handshake closed and none came
+        back within `idle_grace` seconds, no request or heartbeat from it for `coupler_timeout` seconds (its
+        heartbeats may set this), or the process `parent_pid` died (also Linux PR_SET_PDEATHSIG). Never dies on
+        a bad request: every request gets a reply, an error reply when it cannot be served.
         `factory(case, source)` builds the participant when the coupler sends `initialise` with the case.
+
+Two threads: the frontend owns the socket and answers heartbeats at once, also while the participant
+computes; the main thread runs the participant's operations one at a time, in arrival order.
 
 Each participant package runs it as its entry point (`python -m sphfsi.solid_service --endpoint
 tcp://127.0.0.1:PORT [--parent-pid PID]`, or sphfsi.fluid_service, or `sphfsi serve solid|fluid --endpoint ...`).
@@ -20,6 +24,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 
 import zmq
@@ -29,9 +34,17 @@ from sphfsi.core.case import CaseError, validate_case
 
 from . import wire
 from .contract import OPERATIONS, BadValues, ParticipantFailure, offered_operations, points
-from .sockets import set_socket_options
+from .sockets import DEFAULT_MAX_MESSAGE_BYTES, set_socket_options
 
 DEFAULT_IDLE_GRACE = 2.0       # [s] a service without any coupler connection waits this long for one to return
+# [s] how long a service waits without any word from its coupler (requests or heartbeats) before it exits, unless
+# the coupler's heartbeats say otherwise ([services] coupler_timeout): long enough for a coupler stopped for a
+# while (SIGSTOP, a debugger) to carry on; a coupler that dies closes its connections and is seen at once
+DEFAULT_COUPLER_TIMEOUT = 120.0
+MAX_COUPLER_TIMEOUT = 7 * 24 * 3600.0
+_PAUSE_GAP = 2.0               # [s] a gap this long in the service's own loop means the service itself was stopped
+_STUCK_EXIT_WAIT = 2.0         # [s] for the participant to finish its operation once the coupler has gone
+_SMALL = 512                   # [bytes] heartbeats are smaller than this
 EXIT_BIND_FAILED = 4           # exit status of a service that cannot bind its endpoint
 _POLL_MS = 200
 # How long libgomp's idle worker threads spin before sleeping, in a service process (libgomp's default is 300 000
@@ -60,6 +73,10 @@ def _argument(value, name: str, kind: str, op: str):
         if not math.isfinite(value):
             raise ServiceError(wire.BAD_MESSAGE, f"{op}: argument '{name}' must be finite, got {value}")
         return float(value)
+    if kind == "state":   # its form is the participant's to judge (set_state: a ValueError, bad_input)
+        if not isinstance(value, dict):
+            raise ServiceError(wire.BAD_MESSAGE, f"{op}: argument '{name}' must be a map, got {type(value).__name__}")
+        return value
     try:
         return points(value, f"{op}: argument '{name}'")
     except BadValues as e:   # a well-formed message carrying values nobody can take
@@ -86,6 +103,17 @@ class Service:
         self.source = None
         self.end_time = 0.0
         self.stopping = False
+        self.served = 0
+        # what the service is doing, read by the heartbeat answers of the frontend thread (assigned whole)
+        self.working = False
+        self.current_op = None
+        self.current_since = 0.0
+
+    def activity(self) -> dict:
+        """What a heartbeat answers: idle or working, on which participant operation, for how long."""
+        op, since, working = self.current_op, self.current_since, self.working
+        return {"state": "working" if working else "idle", "op": op if working else None,
+                "for": time.monotonic() - since if working else 0.0, "served": self.served, "pid": os.getpid()}
 
     def handle(self, frames: list[bytes]) -> bytes:
         if len(frames) != 1:
@@ -94,6 +122,7 @@ class Service:
             req = wire.decode_request(frames[0])
         except wire.WireError as e:
             return wire.encode_error(e.seq, e.code, str(e))
+        self.current_op, self.current_since, self.working = req.op, time.monotonic(), True
         try:
             start = time.perf_counter()
             result = self.dispatch(req.op, req.args)
@@ -102,6 +131,9 @@ class Service:
             return self._error_reply(req.seq, failed.op, failed.cause, item=failed.index)
         except Exception as e:
             return self._error_reply(req.seq, req.op, e)
+        finally:
+            self.working = False
+            self.served += 1
 
     def _error_reply(self, seq, op: str, e: Exception, item: int | None = None) -> bytes:
         """The error reply for exception `e` raised by operation `op` (item `item` of a batch)."""
@@ -134,6 +166,8 @@ class Service:
         if op == "shutdown":
             self.stopping = True
             return None
+        if op == "heartbeat":   # normally answered by the frontend thread before it gets here
+            return self.activity()
         if op == "initialise":
             return self._initialise(args)
         if op == "batch":
@@ -169,6 +203,8 @@ class Service:
         if len(args) != 1 or not isinstance(args[0], list):
             raise ServiceError(wire.BAD_MESSAGE, "batch takes 1 argument: a list of [op, args] requests")
         items = args[0]
+        if len(items) > wire.MAX_BATCH_ITEMS:
+            raise ServiceError(wire.BAD_MESSAGE, f"batch: {len(items)} items, at most {wire.MAX_BATCH_ITEMS}")
         for index, item in enumerate(items):  # all well-formed before any takes effect
             if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)
                     and isinstance(item[1], list)):
@@ -179,6 +215,7 @@ class Service:
                                                      f"operation that a batch can carry")
         results = []
         for index, (op, op_args) in enumerate(items):
+            self.current_op, self.current_since = op, time.monotonic()   # the heartbeats name the item
             start = time.perf_counter()
             try:
                 result = self.dispatch(op, op_args)
@@ -271,56 +308,182 @@ class _PeerWatch:
         return self.had_peer and not self.open
 
 
+def _envelope(frames: list[bytes]) -> tuple[list[bytes], list[bytes]]:
+    """A ROUTER message -> (routing envelope, body). A REQ client's envelope ends with an empty delimiter
+    frame, a DEALER's is its routing id alone."""
+    if len(frames) >= 2 and frames[1] == b"":
+        return frames[:2], frames[2:]
+    return frames[:1], frames[1:]
+
+
+class _Frontend(threading.Thread):
+    """The service's socket, in a thread of its own so that it answers heartbeats while the participant
+    computes in the main thread: requests go to the main thread over an inproc pair (in arrival order, at most
+    MAX_WAITING of them), replies come back the same way. It also decides when the coupler has gone: every
+    connection closed for `idle_grace` seconds, no word from it for the coupler timeout (a heartbeat sets it),
+    or the parent process gone; it then sets `exit_reason`, and ends the process itself if the main thread is
+    stuck in a computation."""
+
+    MAX_WAITING = 8     # requests queued for the main thread; more get `busy`
+
+    def __init__(self, service: "Service", ctx: zmq.Context, endpoint: str, pair_address: str, *, parent,
+                 idle_grace: float, coupler_timeout: float, max_message_bytes: int, log, curve_server=None):
+        super().__init__(name=f"{service.kind}-service-frontend", daemon=True)
+        self.service, self.ctx, self.endpoint, self.pair_address = service, ctx, endpoint, pair_address
+        self.parent, self.idle_grace, self.coupler_timeout = parent, idle_grace, coupler_timeout
+        self.max_message_bytes, self.log, self.curve_server = max_message_bytes, log, curve_server
+        self.bound = threading.Event()
+        self.bind_error = None
+        self.stop_when_flushed = False
+        self.exit_reason = None
+        self.waiting = 0
+
+    # ------------------------------------------------------------------------------------------ the thread
+    def run(self) -> None:
+        sock = self.ctx.socket(zmq.ROUTER)
+        set_socket_options(sock, self.max_message_bytes)
+        if self.curve_server is not None:
+            self.curve_server(sock)
+        monitor = sock.get_monitor_socket(_PeerWatch.EVENTS)
+        pair = self.ctx.socket(zmq.PAIR)
+        pair.setsockopt(zmq.LINGER, 0)
+        try:
+            try:
+                sock.bind(self.endpoint)
+                pair.connect(self.pair_address)
+            except zmq.ZMQError as e:
+                self.bind_error = str(e)
+                return
+            finally:
+                self.bound.set()
+            self._loop(sock, pair, _PeerWatch(monitor))
+        finally:
+            sock.disable_monitor()
+            monitor.close(linger=0)
+            pair.close(linger=0)
+            sock.close(linger=1000)  # lets the last reply (shutdown) leave
+
+    def _loop(self, sock, pair, peers) -> None:
+        poller = zmq.Poller()
+        poller.register(sock, zmq.POLLIN)
+        poller.register(pair, zmq.POLLIN)
+        empty_since = heard = None
+        tick = time.monotonic()
+        while True:
+            events = dict(poller.poll(_POLL_MS))
+            now = time.monotonic()
+            if now - tick > _PAUSE_GAP and heard is not None:
+                heard = now   # this process was stopped (SIGSTOP, a sleeping host): nobody's silence to blame
+            tick = now
+            if pair in events:
+                sock.send_multipart(pair.recv_multipart())
+                self.waiting -= 1
+            if sock in events:
+                heard = now
+                self._receive(sock, pair, sock.recv_multipart())
+            if self.stop_when_flushed and not self.waiting:
+                return
+            peers.update()
+            if peers.gone():
+                empty_since = empty_since or now
+                if now - empty_since >= self.idle_grace:
+                    return self._end("coupler disconnected; exiting")
+            else:
+                empty_since = None
+            if heard is not None and now - heard > self.coupler_timeout:
+                return self._end(f"no word from the coupler for {now - heard:.1f} s (its timeout is "
+                                 f"{self.coupler_timeout:g} s); exiting")
+            if self.parent is not None and not self.parent.alive():
+                return self._end(f"coupler process {self.parent.pid} is gone; exiting")
+
+    def _receive(self, sock, pair, frames: list[bytes]) -> None:
+        envelope, body = _envelope(frames)
+        if len(body) == 1 and len(body[0]) <= _SMALL:   # a heartbeat is small: answered here, at once
+            try:
+                req = wire.decode_request(body[0])
+            except wire.WireError:
+                req = None
+            if req is not None and req.op == "heartbeat":
+                sock.send_multipart(envelope + [self._heartbeat(req)])
+                return
+        if self.waiting >= self.MAX_WAITING:
+            sock.send_multipart(envelope + [wire.encode_error(None, wire.BUSY, f"{self.waiting} requests are "
+                                                              f"already waiting for this service")])
+            return
+        self.waiting += 1
+        pair.send_multipart(envelope + body)
+
+    def _heartbeat(self, req) -> bytes:
+        """The answer to a heartbeat; its arguments (interval, coupler timeout) set how long this service waits
+        for word from the coupler."""
+        args = req.args
+        if len(args) > 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
+                                    and 0 < a <= MAX_COUPLER_TIMEOUT for a in args):
+            return wire.encode_error(req.seq, wire.BAD_MESSAGE, f"heartbeat takes up to 2 numbers in (0, "
+                                                                f"{MAX_COUPLER_TIMEOUT:g}] s: interval, timeout")
+        if len(args) == 2:
+            self.coupler_timeout = max(float(args[1]), 2.0 * float(args[0]))
+        return wire.encode_reply(req.seq, self.service.activity())
+
+    def _end(self, reason: str) -> None:
+        """The coupler has gone: tell the main thread; if it is inside a computation that does not return,
+        end the process (there is nobody left to answer)."""
+        self.log(reason)
+        self.exit_reason = reason
+        deadline = time.monotonic() + _STUCK_EXIT_WAIT
+        while self.service.working and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if self.service.working:
+            self.log(f"the participant is still inside '{self.service.current_op}'; ending the process")
+            sys.stderr.flush()
+            os._exit(0)
+
+
 def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
           idle_grace: float = DEFAULT_IDLE_GRACE, pdeathsig: bool = True, quiet: bool = False,
-          context: zmq.Context | None = None) -> int:
+          context: zmq.Context | None = None, coupler_timeout: float = DEFAULT_COUPLER_TIMEOUT,
+          max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, curve_server=None) -> int:
     """Serve one `kind` participant built by `factory(case, source)` at `endpoint` (see the module docstring).
-    Returns the exit status: 0 after shutdown, 0 when the coupler has gone (connections or parent process),
-    EXIT_BIND_FAILED when the endpoint cannot be bound."""
+    Returns the exit status: 0 after shutdown, 0 when the coupler has gone (connections, silence or parent
+    process), EXIT_BIND_FAILED when the endpoint cannot be bound. `curve_server(socket)`: sets CurveZMQ server
+    options on the socket before it binds (core/protocol/security.py)."""
     def log(message):
         if not quiet:
             print(f"{kind} service [{os.getpid()}]: {message}", file=sys.stderr, flush=True)
 
     service = Service(kind, factory)
     ctx = context or zmq.Context.instance()
-    sock = ctx.socket(zmq.REP)
-    set_socket_options(sock)
-    monitor = sock.get_monitor_socket(_PeerWatch.EVENTS)
-    peers = _PeerWatch(monitor)
-    try:
-        sock.bind(endpoint)
-    except zmq.ZMQError as e:
-        sock.disable_monitor()
-        monitor.close(linger=0)
-        sock.close(linger=0)
-        print(f"{kind} service: cannot bind {endpoint}: {e}", file=sys.stderr, flush=True)
-        return EXIT_BIND_FAILED
+    pair_address = f"inproc://sphfsi-{kind}-service-{os.getpid()}-{id(service)}"
+    worker = ctx.socket(zmq.PAIR)
+    worker.setsockopt(zmq.LINGER, 0)
+    worker.bind(pair_address)
     parent = _ParentWatch(parent_pid, pdeathsig) if parent_pid else None
-    log(f"serving at {endpoint}")
-    empty_since = None
+    frontend = _Frontend(service, ctx, endpoint, pair_address, parent=parent, idle_grace=idle_grace,
+                         coupler_timeout=coupler_timeout, max_message_bytes=max_message_bytes, log=log,
+                         curve_server=curve_server)
+    frontend.start()
     try:
-        while True:
-            if sock.poll(_POLL_MS, zmq.POLLIN):
-                frames = sock.recv_multipart()
-                sock.send(service.handle(frames))
-                if service.stopping:
-                    log("shutdown requested")
-                    return 0
-            peers.update()
-            if peers.gone():
-                empty_since = empty_since or time.monotonic()
-                if time.monotonic() - empty_since >= idle_grace:
-                    log("coupler disconnected; exiting")
-                    return 0
-            else:
-                empty_since = None
-            if parent is not None and not parent.alive():
-                log(f"coupler process {parent_pid} is gone; exiting")
+        frontend.bound.wait()
+        if frontend.bind_error is not None:
+            print(f"{kind} service: cannot bind {endpoint}: {frontend.bind_error}", file=sys.stderr, flush=True)
+            return EXIT_BIND_FAILED
+        log(f"serving at {endpoint}")
+        while frontend.is_alive():
+            if not worker.poll(_POLL_MS, zmq.POLLIN):
+                continue
+            frames = worker.recv_multipart()
+            envelope, body = _envelope(frames)
+            worker.send_multipart(envelope + [service.handle(body)])
+            if service.stopping:
+                log("shutdown requested")
+                frontend.stop_when_flushed = True
+                frontend.join()
                 return 0
+        return 0   # the frontend decided the coupler has gone (its log line says why)
     finally:
-        sock.disable_monitor()
-        monitor.close(linger=0)
-        sock.close(linger=1000)  # lets the last reply (shutdown) leave
+        frontend.stop_when_flushed = True
+        frontend.join(2.0)
+        worker.close(linger=0)
 
 
 def prepare_process() -> None:
@@ -342,6 +505,11 @@ def add_serve_arguments(ap: argparse.ArgumentParser) -> None:
                     help="exit when this process (the coupler) dies")
     ap.add_argument("--idle-grace", type=float, default=DEFAULT_IDLE_GRACE,
                     help="seconds without any coupler connection before exiting (after a first one)")
+    ap.add_argument("--coupler-timeout", type=float, default=DEFAULT_COUPLER_TIMEOUT,
+                    help="seconds without any word from the coupler before exiting (the coupler's heartbeats may "
+                         "set it; default %(default)g)")
+    ap.add_argument("--max-message-bytes", type=int, default=DEFAULT_MAX_MESSAGE_BYTES,
+                    help="largest request taken; a peer sending more is disconnected (default %(default)d)")
     ap.add_argument("--no-pdeathsig", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--quiet", action="store_true", help="no log lines on stderr")
 
@@ -351,6 +519,7 @@ def run_serve(kind: str, factory, args) -> int:
     prepare_process()
     try:
         return serve(kind, args.endpoint, factory, parent_pid=args.parent_pid, idle_grace=args.idle_grace,
-                     pdeathsig=not args.no_pdeathsig, quiet=args.quiet)
+                     pdeathsig=not args.no_pdeathsig, quiet=args.quiet, coupler_timeout=args.coupler_timeout,
+                     max_message_bytes=args.max_message_bytes)
     except KeyboardInterrupt:
         return 130

@@ -46,8 +46,9 @@ NOT_INITIALISED = "not_initialised"        # a participant operation before a su
 BAD_INPUT = "bad_input"                    # CaseError / ValueError: the case or an argument cannot be used
 PARTICIPANT_FAILURE = "participant_failure"  # ParticipantFailure: the participant became unstable (has `time`)
 INTERNAL = "internal"                      # anything else raised inside the service (exception text)
+BUSY = "busy"                              # too many requests already waiting for the service (flood guard)
 ERROR_CODES = (BAD_MESSAGE, VERSION_MISMATCH, UNKNOWN_OPERATION, NOT_SUPPORTED, NOT_INITIALISED, BAD_INPUT,
-               PARTICIPANT_FAILURE, INTERNAL)
+               PARTICIPANT_FAILURE, INTERNAL, BUSY)
 
 _ARRAY_KINDS = "biufc"
 
@@ -55,8 +56,12 @@ _ARRAY_KINDS = "biufc"
 # participant, then calls its initialise()), shutdown (no arguments; the service exits after replying), batch
 # (one argument: a list of [op, args] participant requests, run in order in one round trip; the result is the
 # list of [result, busy] of each; the first failing item ends the batch with its error, which names it by
-# `op` and `index`).
-CONTROL_OPERATIONS = ("handshake", "initialise", "shutdown", "batch")
+# `op` and `index`), heartbeat (optional arguments: the coupler's heartbeat interval and how long the service may
+# go without word from it, in seconds; answered at once, also while the participant computes, with what the
+# service is doing: `state` "idle" or "working", `op` the participant operation in progress, `for` its seconds
+# so far, `served` the requests answered, `pid`).
+CONTROL_OPERATIONS = ("handshake", "initialise", "shutdown", "batch", "heartbeat")
+MAX_BATCH_ITEMS = 64   # the coupler's batches hold at most a handful; more is a flood, refused
 
 
 class WireError(Exception):
