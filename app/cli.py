@@ -2,6 +2,7 @@
 
     sphfsi run CASE.toml [--out DIR] [--set key.path=value ...] [--quiet] [--transport zmq|inprocess]
                [--solid service|fmu]
+    sphfsi resume DIR [--quiet] [--transport zmq|inprocess] [--connect KIND=ENDPOINT ...]
     sphfsi study CASE.toml --vary KEY=V1,V2,... [--points 'KEY=V;KEY=V'] [--set ...] [--out DIR] [--workers N]
                  [--scheduler ADDRESS] [--transport inprocess|zmq] [--quiet]
     sphfsi check CASE.toml [--set ...]
@@ -51,6 +52,15 @@ def _parser() -> argparse.ArgumentParser:
                      help="the solid participant as --transport says (default), or the case's solid built as an "
                           "FMI 2.0 FMU (DIR/solid.fmu) and driven through fmpy in this process (also "
                           "[services] solid = \"fmu\" in the case; the command line wins)")
+    resume = sub.add_parser("resume", help="continue a stopped, failed or killed run from its last checkpoint")
+    resume.add_argument("dir", help="the run's output directory")
+    resume.add_argument("--quiet", action="store_true", help="no progress lines")
+    resume.add_argument("--transport", choices=TRANSPORTS, default=None,
+                        help="how the coupler reaches its participants (default: as the run did)")
+    resume.add_argument("--solid", choices=SOLIDS, default=None,
+                        help="the solid as a participant or as the FMU (default and only choice: as the run did)")
+    resume.add_argument("--connect", action="append", default=[], metavar="KIND=ENDPOINT",
+                        help="use a service already running at ENDPOINT for that participant (as for run)")
     study = sub.add_parser("study", help="run a case over several settings and measure the trade of error "
                                          "against wall time")
     study.add_argument("case", help="case file (TOML)")
@@ -197,22 +207,31 @@ def usable_out_dir(out: Path, what: str) -> Path:
     return out
 
 
-def cmd_run(args) -> int:
-    from sphfsi.core.output import read_probes
-    from sphfsi.validation.registry import summary_line, write_validation
-
-    from .runner import run_case
-    case, raw = load_case(args.case, args.overrides)
-    out = usable_out_dir(Path(args.out or Path("runs") / case.case.name), "--out")
+def _endpoints(connect: list[str]) -> dict:
     endpoints = {}
-    for item in args.connect:
+    for item in connect:
         kind, sep, endpoint = item.partition("=")
         if not sep or kind not in KINDS or not endpoint:
             raise CaseError(f"--connect {item!r}: expected solid=ENDPOINT or fluid=ENDPOINT "
                             "(e.g. solid=tcp://host:5555)")
         endpoints[kind] = endpoint
+    return endpoints
+
+
+def cmd_run(args) -> int:
+    from .runner import run_case
+    case, raw = load_case(args.case, args.overrides)
+    out = usable_out_dir(Path(args.out or Path("runs") / case.case.name), "--out")
+    endpoints = _endpoints(args.connect)
     summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport, endpoints=endpoints,
                        solid=args.solid)
+    return _finished(case, out, summary)
+
+
+def _finished(case, out: Path, summary: dict) -> int:
+    """After a run to its end: the comparison with the case's reference, the plots, what was done."""
+    from sphfsi.core.output import read_probes
+    from sphfsi.validation.registry import summary_line, write_validation
     columns, data = read_probes(out)
     result = write_validation(out, case, columns, data)
     files = _plot(out)
@@ -222,6 +241,13 @@ def cmd_run(args) -> int:
     for f in files:
         print(f"  plot: {f}")
     return 0
+
+
+def cmd_resume(args) -> int:
+    from .resume import resume_run
+    case, out, summary = resume_run(Path(args.dir), quiet=args.quiet, transport=args.transport,
+                                    endpoints=_endpoints(args.connect), solid=args.solid)
+    return _finished(case, out, summary)
 
 
 def _plot(out: Path) -> list[Path]:
@@ -284,12 +310,12 @@ def main(argv=None) -> int:
     from sphfsi.core.output.signals import Terminated
 
     from .runner import ParticipantLost, RunFailed
-    if args.command == "run":
+    if args.command in ("run", "resume"):
         import signal
         signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
-        return {"run": cmd_run, "study": cmd_study, "check": cmd_check, "plot": cmd_plot, "serve": cmd_serve,
-                "fmu": cmd_fmu}[args.command](args)
+        return {"run": cmd_run, "resume": cmd_resume, "study": cmd_study, "check": cmd_check, "plot": cmd_plot,
+                "serve": cmd_serve, "fmu": cmd_fmu}[args.command](args)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -12,8 +12,22 @@ from sphfsi.coupler.divergence import CouplingFailure
 from sphfsi.coupler.fmu_participant import FmuError, FmuParticipant
 from sphfsi.coupler.remote import RemoteError, RemoteParticipant
 
-from .participants import check_choice, participants_for
+from .checkpoints import Checkpoints, restore
+from .participants import check_choice, participants_for, scene_kinds
 from .progress import Progress
+
+
+def _restore(resume: dict, participants, scheme, out_dir) -> dict:
+    """The participants and the coupler put back to the checkpoint `resume`; returns its run-loop part."""
+    t = float(resume["time"])
+    try:
+        times = restore(resume, participants, scheme)
+    except (ValueError, CaseError) as e:   # a state the participant refuses (over ZeroMQ: bad_input, a CaseError)
+        raise CaseError(f"{out_dir}: the checkpoint at t = {t:g} s cannot be resumed: {e}") from None
+    for kind, t_p in times.items():   # a participant's own time, which sums its steps, agrees to round-off
+        if not abs(t_p - t) <= 1e-9 * max(t, 1e-3):
+            raise CaseError(f"{out_dir}: the checkpoint at t = {t:g} s holds a {kind} at t = {t_p:g} s")
+    return resume["run"]
 
 
 class RunFailed(RuntimeError):
@@ -87,14 +101,15 @@ class EventClock:
 
 
 def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, transport: str = "inprocess",
-             endpoints: dict | None = None, solid: str | None = None) -> dict:
+             endpoints: dict | None = None, solid: str | None = None, resume: dict | None = None) -> dict:
     """Run a case into out_dir; returns the summary also written to run.json. transport "inprocess" calls the
     participants directly; "zmq" talks to one service per participant over ZeroMQ: services already running at
     `endpoints` (kind -> endpoint, e.g. on other hosts; from the command line or the case's [services]) are
     connected to, the others are launched as child processes on free loopback ports (sphfsi.coupler.launcher).
     Every service is shut down at the end, on an error and on Ctrl-C. solid "fmu": the solid is the case's solid
     FMU (built into out_dir/solid.fmu) driven through fmpy in this process (sphfsi.coupler.fmu_participant),
-    whatever the transport of the others; None: as the case's [services] solid says ("fmu"), else "service"."""
+    whatever the transport of the others; None: as the case's [services] solid says ("fmu"), else "service".
+    resume: a checkpoint of this run in out_dir (app.checkpoints.for_resume) to go on from, its files cut back to it."""
     if solid is None:
         solid = "fmu" if case.services is not None and case.services.solid_is_fmu else "service"
     endpoints = dict(endpoints or {})
@@ -104,14 +119,19 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
     out_dir = Path(out_dir)
     try:
         with participants_for(case, raw, source, out_dir, transport, solid, endpoints) as participants:
-            return _run(case, raw, source, out_dir, quiet, participants, transport, solid)
+            return _run(case, raw, source, out_dir, quiet, participants, transport, solid, resume)
     except RemoteError as e:
         raise ParticipantLost(f"service error: {e}") from None
     except FmuError as e:
         raise ParticipantLost(str(e)) from None
 
 
-def _run(case, raw, source, out_dir, quiet, participants, transport, solid="service") -> dict:
+def vias(case: Case, solid: str) -> dict:
+    """kind -> how a checkpoint holds the participant's state: the participant's own, or the FMU's."""
+    return {k: "fmu" if k == "solid" and solid == "fmu" else "participant" for k in scene_kinds(case)}
+
+
+def _run(case, raw, source, out_dir, quiet, participants, transport, solid="service", resume=None) -> dict:
     # every participant's calls are timed, remote ones by their channel, local ones here (run.json transport_costs)
     participants = [p if hasattr(p, "transport_stats") else TimedParticipant(p) for p in participants]
     try:
@@ -122,12 +142,19 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
         for line in info.get("warnings", []):
             print(f"warning: {line}", file=sys.stderr, flush=True)
     scheme = make_scheme(case, participants)
+    before = {"steps": 0, "clock": None, "wall_time": 0.0, "warnings": 0}
+    if resume is not None:
+        before = _restore(resume, participants, scheme, out_dir)
     columns = [c for p in participants for c in p.probe_columns()] + scheme.probe_columns()
     end = case.case.end_time
-    progress = Progress(end, case.output.progress_interval, quiet)
+    t = 0.0 if resume is None else float(resume["time"])
+    progress = Progress(end, case.output.progress_interval, quiet, start_time=t)
     meta = {"source": source, "participants": infos, "coupling": scheme.name, "transport": transport,
             "solid": solid, "models": built_models(participants, infos, scheme)}
-    with RunWriter(out_dir, raw, columns, meta) as writer:
+    position = None if resume is None else {**resume["output"], "time": t, "checkpoint": resume["sequence"]}
+    checkpoints = Checkpoints(out_dir, raw, case.checkpoint_interval, participants, scheme, vias(case, solid),
+                              after=resume)
+    with RunWriter(out_dir, raw, columns, meta, resume=position) as writer:
         def frame(t):
             sets = {}
             for p in participants:
@@ -138,12 +165,12 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
             if columns:
                 writer.write_probes(t, [v for p in participants for v in p.probe_values()] + scheme.probe_values())
 
-        logs = {p.kind: StepLog(out_dir / f"steps_{p.kind}.csv") for p in participants if hasattr(p, "step_records")}
-
-        if case.coupled:
-            logs["coupling"] = StepLog(out_dir / "steps_coupling.csv")
+        kinds = [p.kind for p in participants if hasattr(p, "step_records")] + (["coupling"] if case.coupled else [])
+        logged = {} if resume is None else resume["output"]["steps"]
+        logs = {k: StepLog(out_dir / f"steps_{k}.csv", resume=logged.get(k, 0) if resume else None) for k in kinds}
 
         warnings = Warnings()
+        warnings.count = before["warnings"]
 
         def log_steps():
             for p in participants:
@@ -153,12 +180,23 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 logs["coupling"].write(scheme.records())
             warnings.report(scheme.warnings())
 
-        t = 0.0
-        frame(t)
-        probes(t)
         clock = EventClock(end, case.output.interval, case.probe_interval)
-        steps = 0
+        steps = before["steps"]
+        if resume is None:
+            frame(t)
+            probes(t)
+        else:
+            clock.counts = [int(c) for c in before["clock"]]
+
+        def checkpoint(t):
+            run = {"steps": steps, "clock": list(clock.counts), "wall_time": before["wall_time"] + progress.wall_time,
+                   "warnings": warnings.count}
+            output = {**writer.position(), "steps": {k: log.position() for k, log in logs.items()}}
+            checkpoints.write(t, run, output)
+
         try:
+            if resume is None:
+                checkpoint(t)
             while t < end * (1.0 - 1e-12):
                 t_next = clock.next_time()
                 steps += scheme.advance(t_next)
@@ -169,21 +207,29 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                     probes(t)
                 if frame_due or t >= end * (1.0 - 1e-12):
                     frame(t)
+                if t < end * (1.0 - 1e-12) and checkpoints.due(t):
+                    checkpoint(t)
                 progress.update(t, steps, extra="  ".join(p.status() for p in participants if hasattr(p, "status")))
         except (ParticipantFailure, CouplingFailure) as e:
             log_steps()
             frame(max(t, e.time))  # the state that failed, for diagnosis in ParaView
-            writer.update(steps=steps, wall_time=progress.wall_time, coupling_summary=scheme.summary(),
-                          diagnostics=[p.diagnostics() for p in participants])
+            writer.update(steps=steps, wall_time=before["wall_time"] + progress.wall_time,
+                          coupling_summary=scheme.summary(), diagnostics=[p.diagnostics() for p in participants],
+                          checkpoints=checkpoints.summary())
             writer.close("failed", str(e))
             raise RunFailed(f"{e}; output up to the failure kept in {out_dir}") from None
+        except BaseException:   # interrupted, a participant lost: where the last checkpoint is
+            writer.update(steps=steps, wall_time=before["wall_time"] + progress.wall_time,
+                          checkpoints=checkpoints.summary())
+            raise
         finally:
             for log in logs.values():
                 log.close()
         progress.update(t, steps, force=True)
         warnings.close()
-        summary = {"steps": steps, "wall_time": progress.wall_time, "coupling_summary": scheme.summary(),
-                   "diagnostics": [p.diagnostics() for p in participants]}
+        summary = {"steps": steps, "wall_time": before["wall_time"] + progress.wall_time,
+                   "coupling_summary": scheme.summary(), "diagnostics": [p.diagnostics() for p in participants],
+                   "checkpoints": checkpoints.summary()}
         summary["transport_costs"] = {p.kind: p.transport_stats() for p in participants}
         writer.update(**summary)
     return summary

@@ -49,6 +49,7 @@ class Acceleration:
         drops the iteration history of the window before, or keeps as much of it as the method reuses.
     update(x, x_tilde) -> x_next: one iteration; x the displacement sent to the fluid, x_tilde = H(x) the one the
         solid returned. Returns a new array; the inputs are not modified.
+    state() -> dict, set_state(dict): the history (IQN-ILS columns, Aitken's factor), for checkpoints.
     name: the kind as spelled in case files and make_acceleration.
     """
     name = "base"
@@ -58,6 +59,13 @@ class Acceleration:
 
     def update(self, x, x_tilde) -> np.ndarray:
         raise NotImplementedError
+
+    def state(self) -> dict:
+        """What the method has learnt so far (a checkpoint's part of it): arrays and numbers."""
+        return {}
+
+    def set_state(self, state: dict) -> None:
+        """Go on from a state(); its parameters (omega, reuse_windows) are the case's, not part of it."""
 
     def __repr__(self):
         return f"{type(self).__name__}({self.name})"
@@ -121,6 +129,13 @@ class Aitken(Acceleration):
                 self.omega = math.copysign(min(abs(omega), self.max_omega), omega)
         self._r_prev = r
         return x + self.omega * r
+
+    def state(self) -> dict:
+        return {"omega": self.omega, "r_prev": self._r_prev}
+
+    def set_state(self, state: dict) -> None:
+        self.omega = float(state["omega"])
+        self._r_prev = _copy(state["r_prev"])
 
 
 class IQNILS(Acceleration):
@@ -196,6 +211,20 @@ class IQNILS(Acceleration):
         c = _back_substitute(rr, -(q.T @ r))
         return x_tilde + np.column_stack(self._w) @ c
 
+    def state(self) -> dict:
+        return {"window": self._window, "v": [c.copy() for c in self._v], "w": [c.copy() for c in self._w],
+                "tag": list(self._tag), "r_prev": self._r_prev, "xt_prev": self._xt_prev, "filtered": self.filtered}
+
+    def set_state(self, state: dict) -> None:
+        if not len(state["v"]) == len(state["w"]) == len(state["tag"]):
+            raise ValueError("IQN-ILS state: the columns V, W and their window tags differ in number")
+        self._window = int(state["window"])
+        self._v = [_copy(c) for c in state["v"]]
+        self._w = [_copy(c) for c in state["w"]]
+        self._tag = [int(t) for t in state["tag"]]
+        self._r_prev, self._xt_prev = _copy(state["r_prev"]), _copy(state["xt_prev"])
+        self.filtered = int(state["filtered"])
+
     def _filtered_qr(self):
         while self._v:
             q, rr = np.linalg.qr(np.column_stack(self._v))
@@ -208,6 +237,11 @@ class IQNILS(Acceleration):
             del self._v[i], self._w[i], self._tag[i]
             self.filtered += 1
         return None, None
+
+
+def _copy(a):
+    """A state's vector as this module keeps them: a float64 copy (None stays None)."""
+    return None if a is None else np.array(a, dtype=np.float64)
 
 
 def _back_substitute(rr: np.ndarray, b: np.ndarray) -> np.ndarray:

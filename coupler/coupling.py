@@ -63,6 +63,13 @@ class Uncoupled:
     def description(self) -> dict:
         return {"scheme": "none (the participants advance on their own: no coupling is built)"}
 
+    def state(self) -> dict:
+        """The scheme's own state, for a checkpoint (the participants keep theirs): none here."""
+        return {"scheme": self.name}
+
+    def set_state(self, state: dict) -> None:
+        _check_scheme(self, state)
+
     def probe_columns(self) -> list[str]:
         return []
 
@@ -111,6 +118,33 @@ class _Coupled:
                 "mean_iterations": self.iterations / self.windows if self.windows else 0.0,
                 "not_converged": self.not_converged}
 
+    def state(self) -> dict:
+        """The coupler's state at a window's end, for a checkpoint: time, windows, counts, the last window's
+        answers (the probe columns), and what each scheme adds (state_extra). The fluid's stable step, which sets the
+        next window, is the fluid's own state."""
+        last_loads = getattr(self, "last_loads", None)
+        return {"scheme": self.name, "t": self.t, "windows": self.windows, "iterations": self.iterations,
+                "not_converged": self.not_converged, "last_unconverged": getattr(self, "_last_unconverged", None),
+                "last_iterations": self.last_iterations, "last_residual": self.last_residual,
+                "last_loads": _array(last_loads), **self.state_extra()}
+
+    def set_state(self, state: dict) -> None:
+        _check_scheme(self, state)
+        self.t, self.windows, self.iterations = float(state["t"]), int(state["windows"]), int(state["iterations"])
+        self.not_converged = int(state["not_converged"])
+        if state["last_unconverged"] is not None:
+            self._last_unconverged = float(state["last_unconverged"])
+        self.last_iterations, self.last_residual = state["last_iterations"], state["last_residual"]
+        if state["last_loads"] is not None:
+            self.last_loads = _array(state["last_loads"])
+        self.set_state_extra(state)
+
+    def state_extra(self) -> dict:
+        return {}
+
+    def set_state_extra(self, state: dict) -> None:
+        pass
+
     def probe_columns(self) -> list[str]:
         return ["coupling_iterations", "coupling_residual", "interface_force_x", "interface_force_y"]
 
@@ -125,6 +159,12 @@ class ExplicitStaggered(_Coupled):
     def __init__(self, solid, fluid):
         super().__init__(solid, fluid)
         self.force_history = ForceAlternation()
+
+    def state_extra(self) -> dict:
+        return {"force_history": self.force_history.state()}
+
+    def set_state_extra(self, state: dict) -> None:
+        self.force_history.set_state(state["force_history"])
 
     def window(self, t_next: float) -> int:
         try:
@@ -235,6 +275,17 @@ class Implicit(_Coupled):
         return steps
 
 
+    def state_extra(self) -> dict:
+        return {"x0": _array(self._x0), "u_last": _array(self._u_last), "acceleration": self.acceleration.state(),
+                "acceleration_kind": self.acceleration.name}
+
+    def set_state_extra(self, state: dict) -> None:
+        if state["acceleration_kind"] != self.acceleration.name:
+            raise ValueError(f"coupler state: of a {state['acceleration_kind']} acceleration, this coupling has "
+                             f"{self.acceleration.name}")
+        self._x0, self._u_last = _array(state["x0"]), _array(state["u_last"])
+        self.acceleration.set_state(state["acceleration"])
+
     def description(self) -> dict:
         a = self.acceleration
         acceleration = {"kind": a.name, **{k: getattr(a, k) for k in ("omega", "initial_omega", "reuse_windows")
@@ -261,6 +312,17 @@ class Implicit(_Coupled):
             raise CouplingFailure(f"{message}; raise coupling.max_iterations, loosen coupling.tolerance, or set "
                                   "coupling.on_not_converged = \"warn\" to go on", self.t)
         self._warnings.append(message)
+
+
+def _array(a):
+    """A float64 copy of a kept vector (None stays None)."""
+    return None if a is None else np.array(a, dtype=np.float64)
+
+
+def _check_scheme(scheme, state: dict) -> None:
+    if not isinstance(state, dict) or state.get("scheme") != scheme.name:
+        what = state.get("scheme") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"coupler state: of the scheme {what!r}, this run's is {scheme.name!r}")
 
 
 def make_scheme(case, participants):

@@ -43,6 +43,13 @@ class ForceAlternation:
         del self.forces[:-(self.WINDOWS + 1)], self.factors[:-self.WINDOWS]
         return self.alternating(self.WINDOWS)
 
+    def state(self) -> dict:
+        return {"forces": [f.copy() for f in self.forces], "factors": list(self.factors)}
+
+    def set_state(self, state: dict) -> None:
+        self.forces = [np.array(f, dtype=np.float64) for f in state["forces"]]
+        self.factors = [float(f) for f in state["factors"]]
+
     def alternating(self, windows: int = 1) -> bool:
         """The last `windows` windows each flipped and grew the force."""
         return len(self.factors) >= windows and all(f < self.FACTOR for f in self.factors[-windows:])

@@ -7,6 +7,7 @@
     p.set_interface_loads(f); p.advance(0.001)    # fmi2SetReal fx[i], fy[i]; fmi2DoStep
     p.interface_kinematics()                       # fmi2GetReal x[i], y[i], vx[i], vy[i]
     p.save(); p.restore()                          # fmi2GetFMUstate / fmi2SetFMUstate (implicit coupling)
+    p.set_state(p.get_state())                     # fmi2SerializeFMUstate / fmi2DeSerializeFMUstate (checkpoints)
     p.close()                                      # fmi2Terminate, fmi2FreeInstance, extracted files removed
 
 It knows the FMU only by its model description: inputs fx[i], fy[i]; outputs x[i], y[i], vx[i], vy[i] and the
@@ -31,6 +32,7 @@ import numpy as np
 from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+STATE_FORMAT = "sphfsi-solid-fmu-state-1"   # get_state(): the FMU's serialised state and this side's counters
 _LOCALS = ("solid_time", "solid_steps", "kinetic_energy", "strain_energy")
 
 
@@ -111,6 +113,7 @@ class FmuParticipant:
         if cs is None:
             raise FmuError(f"{self.path}: not a co-simulation FMU")
         self.can_save = bool(cs.canGetAndSetFMUstate)
+        self.can_serialize = self.can_save and bool(cs.canSerializeFMUstate)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         missing = [n for n in _LOCALS if n not in self.vr]
         if missing:
@@ -239,6 +242,39 @@ class FmuParticipant:
             raise CallOutOfOrder("restore() without a save() before it")
         state, self.t, self.steps = self._saved
         self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
+
+    def get_state(self) -> dict:
+        """The FMU's whole state serialised (fmi2GetFMUstate, fmi2SerializeFMUstate), for a checkpoint."""
+        if not self.can_serialize:
+            raise FmuError(f"solid FMU {self.path.name}: canSerializeFMUstate is false, its state cannot be kept in "
+                           "a checkpoint")
+        state = self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
+        try:
+            data = self._call("fmi2SerializeFMUstate", self.fmu.serializeFMUstate, state)
+        finally:
+            self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
+        return {"format": STATE_FORMAT, "fmu_state": bytes(data), "t": self.t, "steps": self.steps}
+
+    def set_state(self, state: dict) -> float:
+        """Take a state from get_state() (fmi2DeSerializeFMUstate, fmi2SetFMUstate); one the FMU refuses (of
+        another FMU, other parameters) is a ValueError with the FMU's message."""
+        if not (isinstance(state, dict) and state.get("format") == STATE_FORMAT
+                and isinstance(state.get("fmu_state"), bytes) and isinstance(state.get("t"), float)
+                and isinstance(state.get("steps"), int)):
+            what = state.get("format") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"set_state: not a state of the solid FMU ({what!r}, expected {STATE_FORMAT!r})")
+        if not self.can_serialize:
+            raise FmuError(f"solid FMU {self.path.name}: canSerializeFMUstate is false, it cannot take a state")
+        mark = len(self.log)
+        fmu_state = self._call("fmi2DeSerializeFMUstate", self.fmu.deSerializeFMUstate, state["fmu_state"])
+        try:
+            self._call("fmi2SetFMUstate", self.fmu.setFMUstate, fmu_state)
+        finally:
+            self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, fmu_state)
+        if any(status >= 2 for status, _ in self.log[mark:]):
+            raise ValueError(f"set_state: the solid FMU {self.path.name} refused the state: {self._errors_since(mark)}")
+        self.t, self.steps = state["t"], state["steps"]
+        return self.t
 
     def probe_columns(self) -> list[str]:
         return list(self.columns)

@@ -3,7 +3,7 @@ import numpy as np
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points, same_form
 from sphfsi.core.kernel import SUPPORT, w
 
 from .free_surface import FREE_SURFACE, SPLASH
@@ -47,6 +47,11 @@ class FluidProbes:
             total += float(wk @ p[near])
             weight += float(wk.sum())
         return total / weight if weight > 0 else float("nan")
+
+
+STATE_FORMAT = "sphfsi-fluid-state-1"
+# the solver's per-particle arrays: particles leaving the domain may have been removed since
+PER_PARTICLE = ("x", "v", "vol", "p", "cls", "_acc_prev")
 
 
 class FluidParticipant:
@@ -162,6 +167,35 @@ class FluidParticipant:
         state, self._kinematics_time, kinematics_v = self._saved
         self._kinematics_v = None if kinematics_v is None else kinematics_v.copy()
         self.solver.restore_state(state)
+
+    def get_state(self) -> dict:
+        """The whole fluid state (the solver's, with its boundary sets, and the structure's last kinematics), for
+        a checkpoint."""
+        kinematics_v = None if self._kinematics_v is None else self._kinematics_v.copy()
+        return {"format": STATE_FORMAT, "solver": self.solver.save_state(), "kinematics_time": self._kinematics_time,
+                "kinematics_v": kinematics_v}
+
+    def set_state(self, state: dict) -> float:
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            what = state.get("format") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"set_state: not a state of the fluid participant ({what!r}, expected {STATE_FORMAT!r})")
+        same_form(self.get_state(), state, "fluid state", resizable=PER_PARTICLE, free=("last",))
+        solver = dict(state["solver"])
+        if len({len(solver[k]) for k in PER_PARTICLE}) != 1:
+            raise ValueError("set_state: fluid state: the per-particle arrays "
+                             f"{', '.join(f'{k} {len(solver[k])}' for k in PER_PARTICLE)} differ in length")
+        if "domain" in solver:   # a tuple, travelled as a list
+            lo, hi, leaving = solver["domain"]
+            solver["domain"] = (np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64), str(leaving))
+        t, v = state["kinematics_time"], state["kinematics_v"]
+        if (t is None) != (v is None) or not (t is None or isinstance(t, float)):
+            raise ValueError("set_state: fluid state: kinematics_time and kinematics_v must be a time and an array, "
+                             "or both None")
+        if v is not None:
+            v = points(v, "set_state: fluid state: kinematics_v", self.interface_size()).copy()
+        self.solver.restore_state(solver)
+        self._kinematics_time, self._kinematics_v = t, v
+        return self.solver.t
 
     # whole-fluid monitors, always written: they are what the stability and surface claims are judged by
     MONITORS = ("fluid_max_speed", "fluid_splash", "fluid_free_surface", "fluid_particles", "fluid_dt")

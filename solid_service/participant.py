@@ -1,13 +1,16 @@
 """The solid as a coupling participant: translates the coupler's calls into solver calls."""
 import numpy as np
 
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points, same_form
 from sphfsi.core.case.schema import Case
 from sphfsi.core.interface import interface_indices
 from sphfsi.core.probes import MaterialProbes
 
 from .scene import build_solver, thickness_warnings
 from .solver import SolidInstability
+
+
+STATE_FORMAT = "sphfsi-solid-state-1"
 
 
 class SolidParticipant:
@@ -76,6 +79,18 @@ class SolidParticipant:
     def restore_snapshot(self, state: dict) -> None:
         """Return to a state from snapshot() (the state is not consumed: it can be restored again)."""
         self.solver.restore_state(state)
+
+    def get_state(self) -> dict:
+        """The whole solid state (its solver's arrays, time and step count), for a checkpoint."""
+        return {"format": STATE_FORMAT, "solver": self.snapshot()}
+
+    def set_state(self, state: dict) -> float:
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            what = state.get("format") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"set_state: not a state of the solid participant ({what!r}, expected {STATE_FORMAT!r})")
+        same_form(self.get_state(), state, "solid state")
+        self.restore_snapshot(state["solver"])
+        return self.solver.t
 
     def probe_columns(self) -> list[str]:
         return self.probes.columns

@@ -159,7 +159,8 @@ class RunWriter:
                 w.write_frame(t, {"solid": {"position": x, "velocity": v}})
                 w.write_probes(t, [tip[0], tip[1]])
 
-    Existing result files in ``out_dir`` are overwritten.
+    Existing result files in ``out_dir`` are overwritten, unless ``resume`` is a position() of an earlier writer
+    of the same run (a checkpoint's): then the files are cut back to that position (rewind.py) and appended to.
     """
 
     def __init__(
@@ -168,6 +169,7 @@ class RunWriter:
         case: dict,
         probe_columns: list[str],
         metadata: dict | None = None,
+        resume: dict | None = None,
     ) -> None:
         self.out_dir = Path(out_dir)
         self._closed = True  # until fully set up, close() must be a no-op
@@ -203,9 +205,18 @@ class RunWriter:
             "started": _now(),
             **metadata,
         }
+        if resume is not None:   # the run goes on: what run.json said of it stays, but for its status
+            before = self._resumed_info()
+            self._info = {**before, **self._info, "started": before.get("started", self._info["started"]),
+                          "resumed": [*before.get("resumed", []), {"at": _now(), **resume}]}
+            for key in ("message", "finished"):
+                self._info.pop(key, None)
         self._write_run_json()
         try:
-            self._create_files(case_json, metadata_json, versions)
+            if resume is None:
+                self._create_files(case_json, metadata_json, versions)
+            else:
+                self._reopen_files(resume)
         except BaseException as exc:
             if self._probe_file is not None:
                 self._probe_file.close()
@@ -239,6 +250,40 @@ class RunWriter:
         self._probe_file.write(",".join(["t", *self.probe_columns]) + "\n")
         self._probe_file.flush()
         self._write_xdmf()
+
+    def _resumed_info(self) -> dict:
+        try:
+            with open(self.run_json_path, encoding="utf-8") as fh:
+                info = json.load(fh)
+            return info if isinstance(info, dict) else {}
+        except (OSError, ValueError):
+            return {}
+
+    def _reopen_files(self, position: dict) -> None:
+        """Go on with the files of a run stopped after `position` (position()): cut back to it, then appended."""
+        from .rewind import RewindError, cut, rewind_frames
+        header = ",".join(["t", *self.probe_columns]) + "\n"
+        try:
+            with open(self.probes_path, encoding="utf-8", newline="") as fh:
+                first = fh.readline()
+        except OSError:
+            first = ""
+        if first != header:
+            raise RewindError(f"{PROBES_CSV} does not start with this run's columns")
+        for name in (RESULT_H5, RESULT_XDMF, RUN_JSON):   # of the writer that was killed
+            for stale in self.out_dir.glob(f".{name}.*.tmp"):
+                stale.unlink(missing_ok=True)
+        self._frame_xml = rewind_frames(self.out_dir, int(position["frames"]))
+        self.n_frames = len(self._frame_xml)
+        cut(self.probes_path, int(position["probes_bytes"]))
+        self._probe_file = open(self.probes_path, "a", encoding="utf-8", newline="")
+        self._write_xdmf()
+
+    def position(self) -> dict:
+        """Where the files stand (frames written, bytes of probes.csv), to go on from with RunWriter(resume=...)."""
+        self._check_open()
+        self._probe_file.flush()
+        return {"frames": self.n_frames, "probes_bytes": os.fstat(self._probe_file.fileno()).st_size}
 
     # -- context manager ---------------------------------------------------
     def __enter__(self) -> RunWriter:

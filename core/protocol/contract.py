@@ -25,6 +25,9 @@ import numpy as np
 # an (n, 2) float64 array: one row [x, y] per interface particle
 Points = Annotated[np.ndarray, "(n, 2) float64"]
 Kinematics = tuple[Points, Points]   # (positions [m], velocities [m/s])
+# a participant's whole state: a map of arrays, numbers, strings, bytes, None, lists and maps (what the wire and
+# the checkpoint files carry); only the participant that made it looks inside
+State = Annotated[dict, "participant state"]
 
 KINDS = ("solid", "fluid")   # the participants a scene can declare, in the coupler's order
 
@@ -69,6 +72,49 @@ def points(value, what: str, count: int | None = None) -> np.ndarray:
     return a
 
 
+def same_form(reference, value, what: str, resizable: tuple[str, ...] = (), free: tuple[str, ...] = (),
+              _resized: bool = False) -> None:
+    """Raise ValueError naming the first place where `value` (a state from set_state's argument) differs in form
+    from `reference` (the participant's own get_state()): other keys, types, array dtypes, ranks or shapes. Arrays
+    under a key in `resizable` may differ in their first dimension (particles removed); under a key in `free`
+    any map is taken (a log of the last step, whose keys vary); None on either side matches anything (a value not
+    yet set). Lists and tuples are alike (a tuple travels as a list). The values themselves are not judged."""
+    if reference is None or value is None:
+        return
+    if isinstance(reference, dict):
+        if not isinstance(value, dict) or set(value) != set(reference):
+            got = sorted(map(str, value)) if isinstance(value, dict) else type(value).__name__
+            raise ValueError(f"{what}: expected the keys {sorted(map(str, reference))}, got {got}")
+        for key, ref in reference.items():
+            if key in free:
+                if not isinstance(value[key], dict):
+                    raise ValueError(f"{what}.{key}: expected a map, got {type(value[key]).__name__}")
+                continue
+            same_form(ref, value[key], f"{what}.{key}", resizable, free, _resized or key in resizable)
+    elif isinstance(reference, (list, tuple)):
+        if not isinstance(value, (list, tuple)) or len(value) != len(reference):
+            raise ValueError(f"{what}: expected a list of {len(reference)}, got {type(value).__name__}")
+        for k, (ref, v) in enumerate(zip(reference, value)):
+            same_form(ref, v, f"{what}[{k}]", resizable, free, _resized)
+    elif isinstance(reference, np.ndarray):
+        if not isinstance(value, np.ndarray) or value.dtype != reference.dtype or value.ndim != reference.ndim:
+            got = f"{value.dtype} of rank {value.ndim}" if isinstance(value, np.ndarray) else type(value).__name__
+            raise ValueError(f"{what}: expected a {reference.dtype} array of rank {reference.ndim}, got {got}")
+        if value.shape[int(_resized):] != reference.shape[int(_resized):]:
+            raise ValueError(f"{what}: expected shape {reference.shape}, got {value.shape}")
+    elif isinstance(reference, (bool, np.bool_)) or isinstance(value, (bool, np.bool_)):
+        if not (isinstance(reference, (bool, np.bool_)) and isinstance(value, (bool, np.bool_))):
+            raise ValueError(f"{what}: expected {type(reference).__name__}, got {type(value).__name__}")
+    elif isinstance(reference, (int, np.integer)):
+        if not isinstance(value, (int, np.integer)):
+            raise ValueError(f"{what}: expected an integer, got {type(value).__name__}")
+    elif isinstance(reference, (float, np.floating)):
+        if not isinstance(value, (float, np.floating)):
+            raise ValueError(f"{what}: expected a float, got {type(value).__name__}")
+    elif type(value) is not type(reference):
+        raise ValueError(f"{what}: expected {type(reference).__name__}, got {type(value).__name__}")
+
+
 def operation(*, changes_state: bool = False, long_running: bool = False):
     """Marks a contract method: `changes_state` when the participant's answers may differ after it (so answers
     kept from before are stale), `long_running` when it may compute for long (no request timeout applies)."""
@@ -99,6 +145,15 @@ class Participant(Protocol):
     @operation(changes_state=True)
     def restore(self) -> None:
         """Return to the state remembered by save()."""
+
+    def get_state(self) -> State:
+        """The whole state (a checkpoint's part of this participant): enough for a participant built from the same
+        case, in this process or another, to go on from it with the same numbers to the last bit."""
+
+    @operation(changes_state=True)
+    def set_state(self, state: State) -> float:
+        """Take a state from get_state() (resuming from a checkpoint); returns the participant's simulated time
+        now. A state of another form (another participant, case or resolution) is a ValueError."""
 
     def probe_columns(self) -> list[str]:
         """Names of this participant's probe columns."""
@@ -146,14 +201,14 @@ class Reporting(Protocol):
 class Operation:
     """One participant operation as the transports see it."""
     name: str
-    args: tuple[tuple[str, str], ...]   # (name, kind): kind "number" or "points"
+    args: tuple[tuple[str, str], ...]   # (name, kind): kind "number", "points" or "state"
     answer: str                         # "nothing", "number", "points", "kinematics" or "value"
     changes_state: bool
     long_running: bool
     side: str                           # the Protocol declaring it: "Participant", "SolidSide", ...
 
 
-_ARG_KINDS = {float: "number", Points: "points"}
+_ARG_KINDS = {float: "number", Points: "points", State: "state"}
 _ANSWERS = {type(None): "nothing", float: "number", Points: "points", Kinematics: "kinematics"}
 
 

@@ -35,7 +35,13 @@ def test_calls_that_answer_nothing_are_the_setters_save_and_restore():
 
 def test_state_changing_operations():
     changing = {op.name for op in OPERATIONS.values() if op.changes_state}
-    assert changing == {"initialise", "advance", "restore", "set_interface_loads", "set_interface_kinematics"}
+    assert changing == {"initialise", "advance", "restore", "set_interface_loads", "set_interface_kinematics",
+                        "set_state"}
+
+
+def test_a_participant_state_travels_as_its_own_argument_kind():
+    assert OPERATIONS["set_state"].args == (("state", "state"),)
+    assert OPERATIONS["set_state"].answer == "number" and OPERATIONS["get_state"].answer == "value"
 
 
 @pytest.mark.parametrize("cls, side", IMPLEMENTATIONS, ids=lambda x: x.__name__)
