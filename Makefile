@@ -14,7 +14,7 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 demo: $(BIN)/.installed
-	$(BIN)/sphfsi run cases/elastic_gate.toml --set numerics.dx=0.0025 --out runs/demo
+	$(BIN)/sphfsi run cases/elastic_gate.toml --set numerics.dx=0.0025 --out runs/demo --overwrite
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest

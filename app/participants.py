@@ -59,11 +59,13 @@ def check_choice(case: Case, source: str, transport: str, solid: str, endpoints:
 
 @contextmanager
 def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transport: str, solid: str,
-                     endpoints: dict):
+                     endpoints: dict, curve: str | None = None):
     """Yield the scene's participants in the coupler's order; on leaving, every service launched or connected
     is shut down and the FMU freed, also on an error and on Ctrl-C."""
     kinds = scene_kinds(case)
-    liveness = (case.services or Services()).liveness()
+    services = case.services or Services()
+    liveness = services.liveness()
+    secure = _client_keys(curve or services.curve, source) if endpoints else None
     with ExitStack() as stack:
         by_kind = {}
         if solid == "fmu":
@@ -73,7 +75,7 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
             by_kind.update({p.kind: p for p in in_process(case, source, rest)})
         else:
             for kind, endpoint in endpoints.items():
-                by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source, liveness))
+                by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source, liveness, secure))
             from sphfsi.coupler.launcher import remote_participants
             launched = stack.enter_context(remote_participants([k for k in rest if k not in by_kind], raw, source,
                                                                liveness=liveness))
@@ -81,14 +83,26 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
         yield [by_kind[k] for k in kinds]
 
 
+def _client_keys(directory: str | None, source: str):
+    """CURVE client options from a key directory (--curve / [services] curve), or None without one."""
+    if directory is None:
+        return None
+    from sphfsi.core.protocol import security
+    try:
+        return security.client_options(security.load_client(directory))
+    except security.KeyError_ as e:
+        raise CaseError(f"{source}: CURVE keys ([services] curve or --curve): {e}") from None
+
+
 @contextmanager
-def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict):
+def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict, secure):
     """A service someone else started at `endpoint`; told to shut down after the run."""
     from sphfsi.coupler.remote import RemoteError, RemoteParticipant
     try:
-        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, **liveness)
+        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, secure=secure, **liveness)
     except RemoteError as e:
-        raise CaseError(f"{source}: {kind} service at {endpoint}: {e}") from None
+        hint = "" if secure is not None else " (a service started with --curve-secret answers only with --curve keys)"
+        raise CaseError(f"{source}: {e}{hint if e.code in ('timeout', 'connection_lost') else ''}") from None
     remote.timeout = None      # a long solve on the other side is not a failure
     try:
         yield remote

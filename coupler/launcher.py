@@ -50,6 +50,7 @@ from contextlib import contextmanager
 
 import zmq
 
+from sphfsi.core.protocol import security
 from sphfsi.core.protocol.contract import KINDS
 from sphfsi.core.protocol.service import EXIT_BIND_FAILED
 
@@ -103,6 +104,9 @@ class ServiceHandle:
         self.context = context
         self.max_message_bytes = max_message_bytes
         self.coupler_timeout = coupler_timeout
+        # per-launch CurveZMQ keys: the service's reach it through its environment, the client's stay here
+        self.server_keys, self.client_keys = security.ephemeral()
+        self.secure = security.client_options(self.client_keys)
         self.picked = endpoint is None
         self.endpoint = endpoint
         self.process = None
@@ -128,12 +132,14 @@ class ServiceHandle:
         if self.picked:
             self.endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
         out = self.log
-        # the service runs from this interpreter's environment, where sphfsi is installed
-        self.process = subprocess.Popen(self.command, env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+        # the service runs from this interpreter's environment, where sphfsi is installed; its keys travel in
+        # its environment, never on its command line
+        env = {**(self.env if self.env is not None else os.environ), **security.to_environment(self.server_keys)}
+        self.process = subprocess.Popen(self.command, env=env, stdin=subprocess.DEVNULL, stdout=out,
                                         stderr=subprocess.STDOUT if out is not None else None,
                                         start_new_session=True)
         _LAUNCHED.add(self.process)
-        self.channel = Channel(self.endpoint, self.who, self.context)
+        self.channel = Channel(self.endpoint, self.who, self.context, secure=self.secure)
 
     def wait_ready(self, timeout: float = DEFAULT_START_TIMEOUT) -> dict:
         """Wait until the service answers the handshake; returns its reply. Raises ServiceStartError."""
@@ -250,7 +256,8 @@ class ServiceGroup:
         if handle.info is None:
             handle.wait_ready(self.start_timeout)
         remote = RemoteParticipant(handle.endpoint, handle.kind, raw_case, source, timeout=self.timeout,
-                                   long_timeout=self.long_timeout, process=handle.process, **self.liveness)
+                                   long_timeout=self.long_timeout, process=handle.process, secure=handle.secure,
+                                   **self.liveness)
         self.remotes.append(remote)
         return remote
 

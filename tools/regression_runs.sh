@@ -16,7 +16,7 @@ mkdir -p "$OUT"
 : > "$OUT/exits.txt"
 run() {
     local name=$1; shift
-    $SPHFSI run "$@" --out "$OUT/$name" --quiet > "$OUT/$name.log" 2>&1
+    $SPHFSI run "$@" --out "$OUT/$name" --overwrite --quiet > "$OUT/$name.log" 2>&1
     echo "$name exit $?" >> "$OUT/exits.txt"
 }
 GATE="cases/elastic_gate.toml --set numerics.dx=0.0025"

@@ -61,6 +61,14 @@ class Numerics(Strict):
         return self.h_over_dx * self.dx
 
 
+# The most intervals (of frames, probe rows or checkpoints) a run may count to its end time: the run's clock puts
+# its instants at k * interval in double precision (16 digits) and a participant ends an advance within 1e-12 of
+# its target, so below end_time / 1e9 time no longer advances reliably between instants (output.interval = 1e-300
+# wrote frames while time stood still). A pure range of the case's own keys; how many frames and probe rows are too
+# many to write, and what this machine can hold, is the start-up estimate's to say (app/sanity.py).
+MAX_INTERVALS = 1e9
+
+
 class Output(Strict):
     interval: PositiveFloat
     probe_interval: PositiveFloat | None = None  # default: interval / 20
@@ -267,6 +275,9 @@ class Services(Strict):
     # and takes one silent for two intervals as lost; a service exits after coupler_timeout without word from
     # the coupler; an advance running longer than advance_timeout is declared stuck (default: 20 x the slowest
     # advance so far, at least 300 s)
+    # CurveZMQ for the services named above: a directory `sphfsi keys generate` wrote (client.key_secret,
+    # server.key), relative to the working directory; launched services always get keys of their own
+    curve: str | None = None
     heartbeat_interval: Annotated[float, Field(ge=0.05, le=60.0)] = 1.0
     coupler_timeout: Annotated[float, Field(gt=0.0, le=7 * 24 * 3600.0)] = 120.0
     advance_timeout: PositiveFloat | None = None
@@ -383,6 +394,29 @@ class Case(Strict):
             raise ValueError("the case declares no participant: add a [solid] or a [fluid] section")
         if self.coupling is not None and (self.solid is None or self.fluid is None):
             raise ValueError("a [coupling] section needs both a [solid] and a [fluid]")
+        return self
+
+    @model_validator(mode="after")
+    def _intervals_advance_time(self):
+        """Every output interval lets time advance between its instants: at least end_time / MAX_INTERVALS, and in
+        a fluid scene at least fluid.time_step.dt_min, the shortest step the fluid may take (an interval below it
+        would cut every step to the interval)."""
+        end = self.case.end_time
+        for key in ("interval", "probe_interval", "checkpoint_interval"):
+            value = getattr(self.output, key, None)
+            name = f"output.{key}"
+            if value is None and key == "probe_interval":
+                value, name = self.probe_interval, "output.probe_interval (default output.interval / 20)"
+            if value is None:
+                continue
+            if end / value > MAX_INTERVALS:
+                raise ValueError(f"{name} = {value:g} s: {end / value:.3g} intervals to case.end_time = {end:g} s, "
+                                 f"more than {MAX_INTERVALS:,.0f}: time would stand still between them; choose at least "
+                                 f"case.end_time / {MAX_INTERVALS:,.0f} = {end / MAX_INTERVALS:.3g} s")
+            if self.fluid is not None and value < self.fluid.time_step.dt_min:
+                raise ValueError(f"{name} = {value:g} s: below fluid.time_step.dt_min = "
+                                 f"{self.fluid.time_step.dt_min:g} s, the shortest step the fluid may take (every step "
+                                 f"would be cut to the interval); choose a larger {name.split(' ')[0]}")
         return self
 
     @property

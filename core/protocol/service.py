@@ -32,7 +32,7 @@ from zmq.utils.monitor import recv_monitor_message
 
 from sphfsi.core.case import CaseError, validate_case
 
-from . import wire
+from . import security, wire
 from .contract import OPERATIONS, BadValues, ParticipantFailure, offered_operations, points
 from .sockets import DEFAULT_MAX_MESSAGE_BYTES, set_socket_options
 
@@ -442,17 +442,18 @@ class _Frontend(threading.Thread):
 def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
           idle_grace: float = DEFAULT_IDLE_GRACE, pdeathsig: bool = True, quiet: bool = False,
           context: zmq.Context | None = None, coupler_timeout: float = DEFAULT_COUPLER_TIMEOUT,
-          max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, curve_server=None) -> int:
+          max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, keys=None) -> int:
     """Serve one `kind` participant built by `factory(case, source)` at `endpoint` (see the module docstring).
     Returns the exit status: 0 after shutdown, 0 when the coupler has gone (connections, silence or parent
-    process), EXIT_BIND_FAILED when the endpoint cannot be bound. `curve_server(socket)`: sets CurveZMQ server
-    options on the socket before it binds (core/protocol/security.py)."""
+    process), EXIT_BIND_FAILED when the endpoint cannot be bound. `keys` (security.ServerKeys): CurveZMQ, only
+    the allowed client keys admitted."""
     def log(message):
         if not quiet:
             print(f"{kind} service [{os.getpid()}]: {message}", file=sys.stderr, flush=True)
 
     service = Service(kind, factory)
     ctx = context or zmq.Context.instance()
+    guard = security.ServerGuard(ctx, keys) if keys is not None else None
     pair_address = f"inproc://sphfsi-{kind}-service-{os.getpid()}-{id(service)}"
     worker = ctx.socket(zmq.PAIR)
     worker.setsockopt(zmq.LINGER, 0)
@@ -460,7 +461,7 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
     parent = _ParentWatch(parent_pid, pdeathsig) if parent_pid else None
     frontend = _Frontend(service, ctx, endpoint, pair_address, parent=parent, idle_grace=idle_grace,
                          coupler_timeout=coupler_timeout, max_message_bytes=max_message_bytes, log=log,
-                         curve_server=curve_server)
+                         curve_server=guard.apply if guard is not None else None)
     frontend.start()
     try:
         frontend.bound.wait()
@@ -484,6 +485,8 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
         frontend.stop_when_flushed = True
         frontend.join(2.0)
         worker.close(linger=0)
+        if guard is not None:
+            guard.stop()
 
 
 def prepare_process() -> None:
@@ -510,16 +513,48 @@ def add_serve_arguments(ap: argparse.ArgumentParser) -> None:
                          "set it; default %(default)g)")
     ap.add_argument("--max-message-bytes", type=int, default=DEFAULT_MAX_MESSAGE_BYTES,
                     help="largest request taken; a peer sending more is disconnected (default %(default)d)")
+    ap.add_argument("--curve-secret", metavar="FILE", default=None,
+                    help="serve with CurveZMQ: this server secret key file (sphfsi keys generate DIR writes "
+                         "DIR/server.key_secret); with --allow")
+    ap.add_argument("--allow", action="append", default=[], metavar="CLIENT_PUBLIC_KEY_FILE",
+                    help="a client public key file (DIR/client.key) admitted under --curve-secret (repeatable)")
+    ap.add_argument("--insecure", action="store_true",
+                    help="allow binding an address other hosts can reach without CURVE (warns)")
     ap.add_argument("--no-pdeathsig", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--quiet", action="store_true", help="no log lines on stderr")
+
+
+EXIT_BAD_INPUT = 2   # a service's options or keys cannot be used
+
+
+def _keys(args):
+    """The CurveZMQ keys of this service: handed over by a launcher in the environment, or from files."""
+    keys = security.from_environment()
+    if args.curve_secret is not None:
+        keys = security.load_server(args.curve_secret, args.allow)
+    elif args.allow:
+        raise security.KeyError_("--allow needs --curve-secret")
+    return keys
 
 
 def run_serve(kind: str, factory, args) -> int:
     """Serve with the options of add_serve_arguments; Ctrl-C ends the service with status 130."""
     prepare_process()
     try:
+        keys = _keys(args)
+    except security.KeyError_ as e:
+        print(f"{kind} service: error: {e}", file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
+    refusal = security.check_bind(args.endpoint, keys is not None, args.insecure)
+    if refusal:
+        print(f"{kind} service: error: {refusal}", file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
+    if keys is None and not security.is_loopback(args.endpoint):
+        print(f"{kind} service: warning: serving {args.endpoint} without authentication or encryption "
+              f"(--insecure)", file=sys.stderr, flush=True)
+    try:
         return serve(kind, args.endpoint, factory, parent_pid=args.parent_pid, idle_grace=args.idle_grace,
                      pdeathsig=not args.no_pdeathsig, quiet=args.quiet, coupler_timeout=args.coupler_timeout,
-                     max_message_bytes=args.max_message_bytes)
+                     max_message_bytes=args.max_message_bytes, keys=keys)
     except KeyboardInterrupt:
         return 130

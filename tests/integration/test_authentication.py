@@ -1,0 +1,158 @@
+"""No one in where they don't belong: services speak CurveZMQ, launched ones with keys made for the run, those
+started by hand with keys from `sphfsi keys generate`; a client without an allowed key gets no answer and
+changes nothing; an address other hosts can reach is not served without CURVE unless --insecure."""
+import subprocess
+import sys
+import time
+
+import pytest
+import zmq
+
+from sphfsi.core.case import load_case
+from sphfsi.core.protocol import wire
+from sphfsi.coupler.launcher import free_loopback_port
+
+from support.cli import sphfsi
+from support.paths import PLATE
+
+QUICK = ["--quiet", "--set", "numerics.dx=0.005"]
+FOREIGN_OPS = ("shutdown", "initialise", "save", "advance")
+
+
+def _service_endpoint(coupler_pid: int) -> str:
+    for line in subprocess.run(["ps", "-o", "args=", "--ppid", str(coupler_pid)], capture_output=True,
+                               text=True).stdout.splitlines():
+        if "sphfsi.solid_service" in line:
+            return line.split("--endpoint ")[1].split()[0]
+    raise AssertionError("no solid service")
+
+
+def _foreign_requests(endpoint: str, curve: bool) -> list:
+    """Every foreign request, plain or with a CURVE key nobody allowed; returns the answers that came."""
+    ctx = zmq.Context.instance()
+    _, raw = load_case(PLATE, ["numerics.dx=0.005"])
+    answers = []
+    for op in FOREIGN_OPS:
+        sock = ctx.socket(zmq.REQ)
+        sock.setsockopt(zmq.LINGER, 0)
+        if curve:
+            public, secret = zmq.curve_keypair()
+            server_public, _ = zmq.curve_keypair()   # it does not know the service's key either
+            sock.curve_publickey, sock.curve_secretkey, sock.curve_serverkey = public, secret, server_public
+        sock.connect(endpoint)
+        args = {"initialise": [raw, "foreign.toml"], "advance": [0.02]}.get(op, [])
+        sock.send(wire.encode_request(1, op, args))
+        if sock.poll(1000):
+            answers.append((op, sock.recv()))
+        sock.close()
+    return answers
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory):
+    base = tmp_path_factory.mktemp("attacked")
+    clean = sphfsi("run", PLATE, "--out", base / "clean", *QUICK, "--set", "case.end_time=0.1")
+    assert clean.returncode == 0, clean.stderr
+    out = base / "attacked"
+    coupler = subprocess.Popen([sys.executable, "-m", "sphfsi", "run", str(PLATE), "--out", str(out), *QUICK,
+                                "--set", "case.end_time=0.1"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "probes.csv").exists():
+        assert time.monotonic() < deadline and coupler.poll() is None
+        time.sleep(0.05)
+    endpoint = _service_endpoint(coupler.pid)
+    answers = _foreign_requests(endpoint, curve=False) + _foreign_requests(endpoint, curve=True)
+    _, err = coupler.communicate(timeout=300)
+    return coupler.returncode, err, answers, base
+
+
+def test_foreign_clients_get_no_answer(attacked):
+    assert attacked[2] == []
+
+
+def test_foreign_clients_change_nothing(attacked):
+    returncode, err, _, base = attacked
+    assert returncode == 0, err
+    assert (base / "attacked" / "probes.csv").read_bytes() == (base / "clean" / "probes.csv").read_bytes()
+
+
+def test_launched_service_keys_are_not_on_its_command_line(tmp_path):
+    coupler = subprocess.Popen([sys.executable, "-m", "sphfsi", "run", str(PLATE), "--out", str(tmp_path / "r"),
+                                *QUICK, "--set", "case.end_time=0.1"], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            args = subprocess.run(["ps", "-o", "args=", "--ppid", str(coupler.pid)], capture_output=True,
+                                  text=True).stdout
+            if "solid_service" in args:
+                break
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert "CURVE" not in args and "secret" not in args.lower()
+    finally:
+        coupler.communicate(timeout=300)
+
+
+@pytest.fixture(scope="module")
+def keys(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("keys") / "k"
+    result = sphfsi("keys", "generate", directory)
+    assert result.returncode == 0, result.stderr
+    return directory
+
+
+@pytest.fixture
+def keyed_service(keys):
+    endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
+    service = subprocess.Popen([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint,
+                                "--curve-secret", str(keys / "server.key_secret"), "--allow",
+                                str(keys / "client.key"), "--quiet"])
+    yield endpoint
+    service.kill()
+    service.wait()
+
+
+def test_service_started_by_hand_with_keys_serves_a_run_with_them(tmp_path, keys, keyed_service):
+    result = sphfsi("run", PLATE, "--out", tmp_path / "r", *QUICK, "--set", "case.end_time=0.05",
+                    "--connect", f"solid={keyed_service}", "--curve", keys)
+    assert result.returncode == 0, result.stderr
+
+
+def test_run_without_the_keys_is_refused_in_one_line(tmp_path, keyed_service):
+    result = sphfsi("run", PLATE, "--out", tmp_path / "r", *QUICK, "--set", "case.end_time=0.05",
+                    "--connect", f"solid={keyed_service}")
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1 and "--curve" in lines[0], result.stderr
+
+
+def test_reachable_address_without_curve_is_refused():
+    endpoint = f"tcp://0.0.0.0:{free_loopback_port()}"
+    result = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "reachable from other hosts" in result.stderr and "--insecure" in result.stderr
+
+
+def test_insecure_serves_a_reachable_address_with_a_warning():
+    endpoint = f"tcp://0.0.0.0:{free_loopback_port()}"
+    service = subprocess.Popen([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint,
+                                "--insecure"], stderr=subprocess.PIPE, text=True)
+    try:
+        sock = zmq.Context.instance().socket(zmq.REQ)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.connect(endpoint.replace("0.0.0.0", "127.0.0.1"))
+        sock.send(wire.encode_request(1, "handshake"))
+        assert sock.poll(30000) and wire.decode_reply(sock.recv()).result["kind"] == "solid"
+        sock.close()
+    finally:
+        service.terminate()
+        _, err = service.communicate(timeout=30)
+    assert "warning: serving" in err and "without authentication" in err
+
+
+def test_wrong_key_files_are_one_line_exit_2(tmp_path):
+    (tmp_path / "bad.key_secret").write_text("not a key")
+    result = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint",
+                             f"tcp://127.0.0.1:{free_loopback_port()}", "--curve-secret",
+                             str(tmp_path / "bad.key_secret"), "--allow", str(tmp_path / "bad.key_secret")],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "bad.key_secret" in result.stderr and "Traceback" not in result.stderr
