@@ -161,6 +161,8 @@ class Service:
                 "initialised": self.participant is not None}
 
     def dispatch(self, op: str, args: list):
+        if op in ("handshake", "shutdown") and args:
+            raise ServiceError(wire.BAD_MESSAGE, f"{op} takes no arguments, got {len(args)}")
         if op == "handshake":
             return self.handshake_info()
         if op == "shutdown":
@@ -229,13 +231,11 @@ class Service:
             raise ServiceError(wire.BAD_MESSAGE, "initialise takes 2 arguments: the raw case (a map) and the "
                                                  "source name (a string)")
         raw, source = args
-        self.participant = None  # replaced, or none if this initialise fails
-        self.source = source
+        # the participant is replaced only by one that initialised: a bad case (from whomever) changes nothing
         case = validate_case(raw, source)
         participant = self.factory(case, source)
         info = participant.initialise()
-        self.participant = participant
-        self.end_time = case.case.end_time
+        self.participant, self.source, self.end_time = participant, source, case.case.end_time
         return info
 
 
