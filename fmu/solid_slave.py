@@ -20,15 +20,17 @@ FMU state: fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate keep and restore
 as bytes (numpy .npz, no pickled objects) and fmi2DeSerializeFMUstate reads it back, into any instance of the same
 FMU built with the same parameter values.
 
-Bad calls never raise into pythonfmu (its native layer turns a Python exception into fmi2Fatal and frees the
-instance's Python object, so later calls would touch freed memory). Instead they are logged with error status
-and the next doStep is refused with fmi2Discard (pythonfmu 0.7 reports a False do_step as fmi2Discard):
-  - doStep before the end of initialisation, with a step size that is not positive and finite, or from a
-    communication point other than the instance's current time;
-  - a non-finite load (the step is refused; the instance can go on once the load is finite);
-  - setReal of a value reference that is not a real input or parameter (e.g. more loads than the interface
-    has), or of a parameter after initialisation; getReal/getInteger of an unknown value reference returns NaN/0;
-  - an unstable solid, or parameters the case rejects: every later step fails (the state is the failed one).
+Bad calls: the FMU's binary is a guard layer (fmu/fmi2_guard.c, see sphfsi.fmu.build) that refuses calls in the
+wrong FMI state, value references that are unknown or cannot be set, and bad doStep arguments (a step size that
+is not positive and finite or longer than the case's end time, another communication point than the instance's
+time) with fmi2Error before they reach this class. What reaches it is checked again here, and never raises into
+pythonfmu (its native layer turns a Python exception into fmi2Fatal and releases the instance's Python objects).
+Instead a bad call is logged with error status, which the guard turns into fmi2Error for that call, and a refused
+step (do_step returning False) is fmi2Discard:
+  - a non-finite load (the step is refused);
+  - parameters the case rejects (fmi2ExitInitializationMode fails; every later step is refused), a serialised
+    state that is not one of this FMU (fmi2SetFMUstate fails; every later step is refused);
+  - an unstable solid: the step is discarded with the solver's message (the state is the failed one).
 """
 import ctypes
 import io

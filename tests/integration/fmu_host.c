@@ -10,7 +10,7 @@
  * STEP_SIZE, STEPS  communication step [s] and number of steps from t = 0
  * VR...      value references of the real variables printed after initialisation and after every step
  *
- * Before initialising it calls fmi2DoStep once, which the FMU must refuse (fmi2Discard) without harm. Output:
+ * Before initialising it calls fmi2DoStep once, which the FMU must refuse (fmi2Error) without harm. Output:
  * "before_init_status S", then one line "t v1 v2 ..." per communication point (%.17g), then "done".
  * Exit status 0 on success, 1 on a failed call (the FMU's log messages go to stderr).
  */

@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 from sphfsi.app.cli import main
 from sphfsi.core.case import load_case
 from sphfsi.fmu.build import build_fmu
-from support.fmu import PLATE_SET, STEP, STEPS, Instance, reference
+from support.fmu import PLATE_SET, STEP, STEPS, Instance, compile_c_host, extracted, host_environment, reference
 from support.paths import BAFFLE, DAM, PLATE, ROOT
 
 COLS = ["tip_x", "tip_y"]
@@ -197,11 +197,13 @@ def test_unstable_solid_is_an_error_status_and_stays_failed(baffle, capsys):
     inst.set([f"fy[{i}]" for i in range(n)], [1e9] * n)  # far beyond what the plate can take
     with pytest.raises(FMICallException, match="discard"):
         inst.step()
-    with pytest.raises(FMICallException, match="discard"):
-        inst.step()
+    with pytest.raises(FMICallException, match="error"):  # no step after a discarded one (FMI 2.0: stepFailed)
+        inst.fmu.doStep(currentCommunicationPoint=inst.t, communicationStepSize=STEP)
+    assert 0.0 <= inst.get(["solid_time"])[0] <= STEP  # the failed state can still be read
     inst.close()
     out = capsys.readouterr().out
-    assert "[ERROR] solid unstable" in out and "det F <= 0" in out and "failed earlier" in out
+    assert "[ERROR] solid unstable" in out and "det F <= 0" in out
+    assert "fmi2DoStep is not allowed in state stepFailed (after a discarded step)" in out
 
 
 # ------------------------------------------------------------------------------------------- `sphfsi fmu build`
@@ -319,7 +321,8 @@ def test_steps_from_a_saved_state_are_the_in_process_ones(fmu_states, plate_refe
     np.testing.assert_allclose(fmu_states["first"], plate_reference[4:8], rtol=1e-12, atol=1e-15)
 
 
-# --------------------------------------------------------------------------- bad calls: error status, not a crash
+# ------------------------------------------------------- bad calls: fmi2Error with the reason, nothing changed
+# (the guard layer, fmu/fmi2_guard.c, refuses them; test_fmu_misuse.py has the same and worse from a C host)
 @pytest.fixture
 def raw_instance(baffle):
     """A baffle FMU instance instantiated and set up, not yet initialised: (fmu, model description, references)."""
@@ -330,7 +333,6 @@ def raw_instance(baffle):
     fmu.instantiate(loggingOn=True)
     fmu.setupExperiment(startTime=0.0)
     yield fmu, md, vr
-    fmu.terminate()
     fmu.freeInstance()
 
 
@@ -342,115 +344,123 @@ def initialised_instance(raw_instance):
     return raw_instance
 
 
-def test_do_step_before_initialisation_is_discarded(raw_instance, capsys):
+def test_do_step_before_initialisation_is_an_error(raw_instance, capsys):
     fmu, _, _ = raw_instance
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=STEP)
-    assert "[ERROR] doStep at t = 0.0 s before the end of initialisation" in capsys.readouterr().out
+    assert "[ERROR] fmi2DoStep is not allowed in state instantiated (the instance is not initialised" in \
+        capsys.readouterr().out
 
 
-def test_do_step_from_another_communication_point_is_discarded(initialised_instance, capsys):
+def test_do_step_from_another_communication_point_is_an_error(initialised_instance, capsys):
     fmu, _, _ = initialised_instance
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         fmu.doStep(currentCommunicationPoint=0.5, communicationStepSize=STEP)
-    assert "doStep from t = 0.5 s, but the solid is at t = 0.0 s" in capsys.readouterr().out
+    assert "fmi2DoStep from t = 0.5 s, but the instance is at t = 0 s" in capsys.readouterr().out
 
 
-def test_negative_step_size_is_discarded(initialised_instance, capsys):
+def test_negative_step_size_is_an_error(initialised_instance, capsys):
     fmu, _, _ = initialised_instance
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=-STEP)
-    assert "step size must be positive and finite" in capsys.readouterr().out
+    assert "the step size must be positive and finite" in capsys.readouterr().out
 
 
-def test_instance_is_still_usable_after_discarded_steps(raw_instance):
+def test_instance_is_still_usable_after_refused_calls(raw_instance):
     fmu, _, vr = raw_instance
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=STEP)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         fmu.doStep(currentCommunicationPoint=0.5, communicationStepSize=STEP)
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="error"):
         fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=-STEP)
+    with pytest.raises(FMICallException, match="error"):
+        fmu.setReal([vr["x[0]"]], [1.0])
     fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=STEP)  # the instance is still usable
     assert fmu.getReal([vr["solid_time"]]) == [STEP]
 
 
-def test_get_real_of_an_unknown_reference_is_nan_and_logged(initialised_instance, capsys):
+def test_get_real_of_an_unknown_reference_is_an_error(initialised_instance, capsys):
     fmu, md, _ = initialised_instance
-    assert math.isnan(fmu.getReal([len(md.modelVariables) + 7])[0])
-    assert "getReal: value reference" in capsys.readouterr().out
+    with pytest.raises(FMICallException, match="error"):
+        fmu.getReal([len(md.modelVariables) + 7])
+    assert f"[ERROR] fmi2GetReal: value reference {len(md.modelVariables) + 7} is no variable of this FMU" in \
+        capsys.readouterr().out
 
 
-def test_load_beyond_the_interface_fails_the_next_step(initialised_instance, capsys):
+def test_load_beyond_the_interface_is_an_error_and_sets_nothing(initialised_instance, capsys):
     fmu, _, vr = initialised_instance
     n = sum(1 for name in vr if name.startswith("fx["))
     fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=STEP)
-    fmu.setReal([vr[f"fx[{n - 1}]"] + 2 * n + 1], [1.0])  # a load beyond the interface (the count is wrong)
-    with pytest.raises(FMICallException, match="discard"):
-        fmu.doStep(currentCommunicationPoint=STEP, communicationStepSize=STEP)
+    beyond = vr[f"fy[{n - 1}]"] + 2 * n + 1   # a load beyond the interface (the count is wrong): an output
+    good = [vr[f"fx[{i}]"] for i in range(n)]
+    with pytest.raises(FMICallException, match="error"):
+        fmu.setReal(good + [beyond], [5.0] * (n + 1))
     out = capsys.readouterr().out
-    assert f"is not a real input or parameter of this FMU (its {2 * n} inputs" in out
-    assert "the solid failed earlier: setReal: value reference" in out
+    assert f"value reference {beyond} ({md_name(vr, beyond)}) is an output: only inputs and parameters can be set " \
+           f"(its {2 * n} inputs are value references {vr['fx[0]']}..{vr[f'fy[{n - 1}]']}); refused, nothing set" in out
+    assert fmu.getReal(good[:1]) == [0.0]  # not even the good loads were set
+    fmu.doStep(currentCommunicationPoint=STEP, communicationStepSize=STEP)  # the instance steps on
 
 
-def test_setting_an_output_fails_the_next_step(baffle, capsys):
-    # an output is not an input
+def md_name(vr: dict, ref: int) -> str:
+    return next(name for name, r in vr.items() if r == ref)
+
+
+def test_setting_an_output_is_an_error(baffle, capsys):
     inst = Instance(baffle, "out")
-    inst.set(["x[0]"], [0.0])
-    with pytest.raises(FMICallException, match="discard"):
-        inst.step()
+    with pytest.raises(FMICallException, match="error"):
+        inst.set(["x[0]"], [0.0])
+    inst.step()  # nothing was set: the instance steps on
     inst.close()
-    assert f"value reference {inst.vr['x[0]']} is not a real input" in capsys.readouterr().out
+    assert f"fmi2SetReal: value reference {inst.vr['x[0]']} (x[0]) is an output" in capsys.readouterr().out
 
 
-def test_setting_a_parameter_after_initialisation_fails_the_next_step(baffle, capsys):
-    # a parameter is fixed after initialisation
+def test_setting_a_parameter_after_initialisation_is_an_error(baffle, capsys):
     inst = Instance(baffle, "param")
-    inst.set(["damping"], [1.0])
-    with pytest.raises(FMICallException, match="discard"):
-        inst.step()
+    with pytest.raises(FMICallException, match="error"):
+        inst.set(["damping"], [1.0])
     inst.close()
-    assert "parameter damping = 1.0 after initialisation" in capsys.readouterr().out
+    assert (f"value reference {inst.vr['damping']} (damping) is a fixed parameter: it can be set only before "
+            "fmi2ExitInitializationMode") in capsys.readouterr().out
 
 
-def test_setting_bytes_that_are_no_state_of_this_fmu_fails_the_next_step(baffle, capsys):
+def test_setting_bytes_that_are_no_state_of_this_fmu_is_an_error_and_fails_the_next_step(baffle, capsys):
     inst = Instance(baffle, "garbage")  # bytes that are no serialised state of this FMU
     state = inst.fmu.deSerializeFMUstate(b"not a state")
-    inst.fmu.setFMUstate(state)
+    with pytest.raises(FMICallException, match="error"):
+        inst.fmu.setFMUstate(state)
     inst.fmu.freeFMUstate(state)
-    with pytest.raises(FMICallException, match="discard"):
+    with pytest.raises(FMICallException, match="discard"):  # the slave keeps the failure
         inst.step()
     inst.close()
     assert "fmi2SetFMUstate: not a state of this FMU (unreadable serialized state" in capsys.readouterr().out
 
 
+def test_a_parameter_the_case_rejects_fails_the_end_of_initialisation(baffle, capsys):
+    md = fmpy.read_model_description(str(baffle))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(baffle)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="nan_density")
+    fmu.instantiate(loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([vr["density"]], [math.nan])
+    with pytest.raises(FMICallException, match="error"):
+        fmu.exitInitializationMode()
+    fmu.freeInstance()
+    assert "cannot build the solid: parameters" in capsys.readouterr().out
+
+
 # ----------------------------------------------------------------------------------------------- a C host
-def _shared_libpython():
-    import sysconfig
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return None
-    path = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
-    return path if path.is_file() else None
-
-
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory):
     """tests/integration/fmu_host.c built with the machine's C compiler (skips without one or a shared
     libpython): (the program, libpython)."""
-    import shutil
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler (gcc or cc) on this machine: the C host cannot be built")
-    libpython = _shared_libpython()
-    if libpython is None:
-        pytest.skip("this Python has no shared libpython (built without --enable-shared): a C host cannot load it")
-    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
-    build = subprocess.run([cc, "-Wall", "-Wextra", "-Werror", "-o", str(exe),
-                            str(ROOT / "tests" / "integration" / "fmu_host.c"), "-ldl"], capture_output=True, text=True)
-    assert build.returncode == 0, build.stderr
-    return exe, libpython
+    return compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c",
+                          tmp_path_factory.mktemp("c_host") / "fmu_host")
 
 
 @pytest.fixture(scope="module", params=[False, True], ids=["dlopen", "LD_PRELOAD"])
@@ -459,32 +469,23 @@ def c_host_run(request, c_host, built, tmp_path_factory):
     fmi2Instantiate, SetupExperiment, a refused early doStep, Enter/ExitInitializationMode, DoStep and GetReal.
     What the host needs: the shared libpython loaded globally (by the host, or LD_PRELOAD) and the environment's
     site-packages on PYTHONPATH. Returns the finished process."""
-    import sysconfig
-    import zipfile
     preload = request.param
     exe, libpython = c_host
     tmp_path = tmp_path_factory.mktemp("c_host_run")
-    unzipped = tmp_path / "plate"
-    with zipfile.ZipFile(built["plate"]) as z:
-        z.extractall(unzipped)
-    md = fmpy.read_model_description(str(built["plate"]))
-    binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    binary, resources, md = extracted(built["plate"], tmp_path / "plate")
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
-    env["PYTHONPATH"] = sysconfig.get_paths()["purelib"]  # numpy, numba, pythonfmu, ... (the project: see build)
-    if preload:
-        env["LD_PRELOAD"] = str(libpython)
-    args = [str(exe), "-" if preload else str(libpython), str(binary), (unzipped / "resources").as_uri(), md.guid,
+    args = [str(exe), "-" if preload else str(libpython), str(binary), resources, md.guid,
             repr(STEP), str(STEPS), str(vr["tip_x"]), str(vr["tip_y"])]
-    run = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    run = subprocess.run(args, capture_output=True, text=True, env=host_environment(libpython if preload else None),
+                         cwd=tmp_path, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
     return run
 
 
 def test_c_host_early_do_step_is_refused_with_the_reason_in_the_log(c_host_run):
     lines = c_host_run.stdout.split("\n")
-    assert lines[0] == "before_init_status 2"  # fmi2Discard, with the reason in the log
-    assert "doStep at t = 0.0 s before the end of initialisation" in c_host_run.stderr
+    assert lines[0] == "before_init_status 3"  # fmi2Error, with the reason in the log
+    assert "fmi2DoStep is not allowed in state instantiated (the instance is not initialised" in c_host_run.stderr
 
 
 def test_c_host_gets_the_in_process_tip_history(c_host_run, plate_reference):
