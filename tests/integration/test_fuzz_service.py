@@ -114,3 +114,23 @@ def test_memory_grows_less_than_10_percent(fuzzed):
 def test_hundred_thousand_messages():
     codes, internal, growth = _fuzz(100_000, seed=7)
     assert internal == [] and growth < 0.10 and sum(codes.values()) >= 90_000
+
+
+def test_message_over_the_size_limit_is_dropped_before_it_is_held():
+    """200 MB at a service that takes at most 1 MiB: libzmq drops the connection (ZMQ_MAXMSGSIZE), the service's
+    memory does not follow, and the next client is served."""
+    endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
+    service = subprocess.Popen([sys.executable, "-m", "sphfsi.solid_service", "--endpoint", endpoint, "--quiet",
+                                "--max-message-bytes", str(1024 * 1024)])
+    try:
+        client = Client(endpoint)
+        assert client.request("handshake").ok
+        before = _rss(service.pid)
+        client.sock.send_multipart([b"", b"\x00" * (200 * 1024 * 1024)])
+        assert not client.sock.poll(3000)   # no answer: the connection was dropped
+        assert _rss(service.pid) - before < 20 * 1024 * 1024
+        client.sock.close()
+        assert Client(endpoint).request("handshake").ok
+    finally:
+        service.kill()
+        service.wait()
