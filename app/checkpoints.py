@@ -51,6 +51,9 @@ class Checkpoints:
         self.seconds = 0.0
         self.bytes = 0
         self.last = None if after is None else (after["sequence"], float(after["time"]))
+        if after is None:   # a new run: checkpoints left by an earlier run in this directory are not its own
+            for _, path in files.listed(out_dir):
+                path.unlink(missing_ok=True)
 
     def _after(self, t: float) -> float:
         return (math.floor(t / self.interval * (1.0 + 1e-12) + 1e-9) + 1) * self.interval

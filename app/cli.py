@@ -61,6 +61,11 @@ def _parser() -> argparse.ArgumentParser:
                         help="the solid as a participant or as the FMU (default and only choice: as the run did)")
     resume.add_argument("--connect", action="append", default=[], metavar="KIND=ENDPOINT",
                         help="use a service already running at ENDPOINT for that participant (as for run)")
+    for command in (run, resume):
+        command.add_argument("--restart-failed", type=int, default=0, metavar="N",
+                             help="when a participant is lost (its service dies or hangs, the FMU fails), start the "
+                                  "participants again and go on from the last checkpoint, at most N times "
+                                  "(launched services only; default 0)")
     study = sub.add_parser("study", help="run a case over several settings and measure the trade of error "
                                          "against wall time")
     study.add_argument("case", help="case file (TOML)")
@@ -224,8 +229,14 @@ def cmd_run(args) -> int:
     out = usable_out_dir(Path(args.out or Path("runs") / case.case.name), "--out")
     endpoints = _endpoints(args.connect)
     summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport, endpoints=endpoints,
-                       solid=args.solid)
+                       solid=args.solid, restart_failed=_restarts(args))
     return _finished(case, out, summary)
+
+
+def _restarts(args) -> int:
+    if args.restart_failed < 0:
+        raise CaseError(f"--restart-failed {args.restart_failed}: must be 0 or more")
+    return args.restart_failed
 
 
 def _finished(case, out: Path, summary: dict) -> int:
@@ -246,7 +257,8 @@ def _finished(case, out: Path, summary: dict) -> int:
 def cmd_resume(args) -> int:
     from .resume import resume_run
     case, out, summary = resume_run(Path(args.dir), quiet=args.quiet, transport=args.transport,
-                                    endpoints=_endpoints(args.connect), solid=args.solid)
+                                    endpoints=_endpoints(args.connect), solid=args.solid,
+                                    restart_failed=_restarts(args))
     return _finished(case, out, summary)
 
 

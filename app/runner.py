@@ -12,7 +12,7 @@ from sphfsi.coupler.divergence import CouplingFailure
 from sphfsi.coupler.fmu_participant import FmuError, FmuParticipant
 from sphfsi.coupler.remote import RemoteError, RemoteParticipant
 
-from .checkpoints import Checkpoints, restore
+from .checkpoints import Checkpoints, for_resume, restore
 from .participants import check_choice, participants_for, scene_kinds
 from .progress import Progress
 
@@ -101,7 +101,8 @@ class EventClock:
 
 
 def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, transport: str = "inprocess",
-             endpoints: dict | None = None, solid: str | None = None, resume: dict | None = None) -> dict:
+             endpoints: dict | None = None, solid: str | None = None, resume: dict | None = None,
+             restart_failed: int = 0) -> dict:
     """Run a case into out_dir; returns the summary also written to run.json. transport "inprocess" calls the
     participants directly; "zmq" talks to one service per participant over ZeroMQ: services already running at
     `endpoints` (kind -> endpoint, e.g. on other hosts; from the command line or the case's [services]) are
@@ -109,7 +110,10 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
     Every service is shut down at the end, on an error and on Ctrl-C. solid "fmu": the solid is the case's solid
     FMU (built into out_dir/solid.fmu) driven through fmpy in this process (sphfsi.coupler.fmu_participant),
     whatever the transport of the others; None: as the case's [services] solid says ("fmu"), else "service".
-    resume: a checkpoint of this run in out_dir (app.checkpoints.for_resume) to go on from, its files cut back to it."""
+    resume: a checkpoint of this run in out_dir (app.checkpoints.for_resume) to go on from, its files cut back to it.
+    restart_failed: when a participant is lost (a service dies, hangs, fails; the FMU fails), start the participants
+    again (launched services are launched anew) and go on from the last checkpoint, at most this many times; with
+    services someone else started (endpoints) the run is not restarted."""
     if solid is None:
         solid = "fmu" if case.services is not None and case.services.solid_is_fmu else "service"
     endpoints = dict(endpoints or {})
@@ -117,13 +121,23 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
         endpoints = {**case.services.endpoints(), **endpoints}
     check_choice(case, source, transport, solid, endpoints)
     out_dir = Path(out_dir)
-    try:
-        with participants_for(case, raw, source, out_dir, transport, solid, endpoints) as participants:
-            return _run(case, raw, source, out_dir, quiet, participants, transport, solid, resume)
-    except RemoteError as e:
-        raise ParticipantLost(f"service error: {e}") from None
-    except FmuError as e:
-        raise ParticipantLost(str(e)) from None
+    restarts = 0
+    while True:
+        try:
+            with participants_for(case, raw, source, out_dir, transport, solid, endpoints) as participants:
+                return _run(case, raw, source, out_dir, quiet, participants, transport, solid, resume)
+        except (RemoteError, FmuError) as e:
+            lost = ParticipantLost(f"service error: {e}" if isinstance(e, RemoteError) else str(e))
+        if restarts >= restart_failed or endpoints:
+            raise lost from None
+        resume, path, _ = for_resume(out_dir, raw, vias(case, solid))
+        if resume is None:
+            raise lost from None
+        restarts += 1
+        print(f"warning: a participant was lost ({lost}); restart {restarts} of {restart_failed}: the "
+              f"participants start again from checkpoint {path.name} at t = {resume['time']:g} s",
+              file=sys.stderr, flush=True)
+        resume = {**resume, "restart": restarts, "after": str(lost)}
 
 
 def vias(case: Case, solid: str) -> dict:
@@ -151,7 +165,8 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
     progress = Progress(end, case.output.progress_interval, quiet, start_time=t)
     meta = {"source": source, "participants": infos, "coupling": scheme.name, "transport": transport,
             "solid": solid, "models": built_models(participants, infos, scheme)}
-    position = None if resume is None else {**resume["output"], "time": t, "checkpoint": resume["sequence"]}
+    position = None if resume is None else {**resume["output"], "time": t, "checkpoint": resume["sequence"],
+                                            **{k: resume[k] for k in ("restart", "after") if k in resume}}
     checkpoints = Checkpoints(out_dir, raw, case.checkpoint_interval, participants, scheme, vias(case, solid),
                               after=resume)
     with RunWriter(out_dir, raw, columns, meta, resume=position) as writer:

@@ -1,8 +1,11 @@
 """`sphfsi resume DIR`: a run killed (SIGKILL) or terminated (SIGTERM) after a checkpoint goes on from it, and its
 probes.csv and last frame are those of the run left alone, to the last bit: the plate in process, the dam break
 over ZeroMQ, the coarse gate (implicit, IQN-ILS) over ZeroMQ, in process and with the solid FMU. A corrupt newest
-checkpoint is passed over for the one before it with a line saying so; none usable is exit 2 with one line."""
+checkpoint is passed over for the one before it with a line saying so; none usable is exit 2 with one line. With
+--restart-failed a service killed mid-run (SIGKILL) is launched again and the run goes on from its last checkpoint to
+the same numbers (the solid here; the fluid behind the validation marker)."""
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -19,8 +22,8 @@ from support.cli import run_case, sets, sphfsi
 from support.paths import DAM, GATE, PLATE
 
 # short runs, each stopped after its first checkpoint past t = 0 with at least a second of computing left
-PLATE_SHORT = ("numerics.dx=0.005", "case.end_time=0.2", "output.checkpoint_interval=0.02")
-DAM_SHORT = ("numerics.dx=0.0146", "case.end_time=0.04", "output.checkpoint_interval=0.02")
+PLATE_SHORT = ("numerics.dx=0.005", "case.end_time=0.1", "output.checkpoint_interval=0.01")
+DAM_SHORT = ("numerics.dx=0.0146", "case.end_time=0.03", "output.checkpoint_interval=0.01")
 GATE_SHORT = ("numerics.dx=0.0025", "case.end_time=0.002", "output.interval=0.001",
               "output.checkpoint_interval=0.001")
 
@@ -70,7 +73,7 @@ def plate_ref(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def plate_stopped(tmp_path_factory):
-    """The plate in process terminated (SIGTERM) after its checkpoint at 0.02 s, then after 0.04 s (two kept)."""
+    """The plate in process terminated (SIGTERM) after its checkpoints at 0.01 and 0.02 s (two kept)."""
     out = tmp_path_factory.mktemp("resume") / "plate"
     status = stopped_run(PLATE, out, PLATE_SHORT, ["--transport", "inprocess"], sig=signal.SIGTERM, after=2)
     return out, status
@@ -78,8 +81,13 @@ def plate_stopped(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def plate_resumed(plate_stopped, tmp_path_factory):
+    """The stopped plate resumed with its newest checkpoint corrupt (one byte flipped): from the one before."""
     out = tmp_path_factory.mktemp("resume") / "plate_resumed"
     shutil.copytree(plate_stopped[0], out)
+    newest = out / "checkpoints" / "000002.ckpt"
+    data = bytearray(newest.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    newest.write_bytes(bytes(data))
     return out, resumed(out)
 
 
@@ -88,7 +96,7 @@ def test_a_terminated_run_says_interrupted_and_keeps_its_last_two_checkpoints(pl
     info = json.loads((out / "run.json").read_text())
     assert status == 143 and info["status"] == "interrupted"
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["000001.ckpt", "000002.ckpt"]
-    assert info["checkpoints"]["last"] == {"sequence": 2, "time": pytest.approx(0.04)}
+    assert info["checkpoints"]["last"] == {"sequence": 2, "time": pytest.approx(0.02)}
 
 
 def test_the_resumed_plate_repeats_the_uninterrupted_probes_and_frames(plate_resumed, plate_ref):
@@ -98,23 +106,16 @@ def test_the_resumed_plate_repeats_the_uninterrupted_probes_and_frames(plate_res
     assert (out / "result.xdmf").read_bytes() == (plate_ref / "result.xdmf").read_bytes()
 
 
+def test_a_corrupt_newest_checkpoint_is_passed_over_for_the_one_before_with_a_line(plate_resumed):
+    lines = [ln for ln in plate_resumed[1].stderr.splitlines() if "checkpoint" in ln]
+    assert len(lines) == 1 and "000002.ckpt is unusable (corrupt: checksum mismatch); resuming from the one " \
+                               "before it, 000001.ckpt" in lines[0]
+
+
 def test_the_resumed_run_records_where_it_went_on_from(plate_resumed):
     info = json.loads((plate_resumed[0] / "run.json").read_text())
     assert info["status"] == "completed"
-    assert [r["time"] for r in info["resumed"]] == [pytest.approx(0.04)]
-
-
-def test_a_corrupt_newest_checkpoint_is_passed_over_for_the_one_before(plate_stopped, plate_ref, tmp_path):
-    out = tmp_path / "plate"
-    shutil.copytree(plate_stopped[0], out)
-    newest = out / "checkpoints" / "000002.ckpt"
-    data = bytearray(newest.read_bytes())
-    data[len(data) // 2] ^= 0xFF
-    newest.write_bytes(bytes(data))
-    result = resumed(out)
-    assert "checkpoint" in result.stderr and "000002.ckpt is unusable (corrupt: checksum mismatch)" in result.stderr
-    assert "resuming from the one before it, 000001.ckpt" in result.stderr
-    assert (out / "probes.csv").read_bytes() == (plate_ref / "probes.csv").read_bytes()
+    assert [(r["checkpoint"], r["time"]) for r in info["resumed"]] == [(1, pytest.approx(0.01))]
 
 
 def test_no_usable_checkpoint_is_bad_input_in_one_line_and_changes_nothing(plate_stopped, tmp_path):
@@ -154,14 +155,28 @@ def gate_ref(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("transport", ["zmq", "inprocess"])
-def test_the_gate_killed_after_a_window_resumes_to_the_same_numbers(gate_ref, tmp_path, transport):
+def assert_same_gate(out, ref):
+    assert (out / "probes.csv").read_bytes() == (ref / "probes.csv").read_bytes()
+    assert (out / "steps_coupling.csv").read_bytes() == (ref / "steps_coupling.csv").read_bytes()
+    assert_same_last_frame(out, ref)
+
+
+def test_the_gate_killed_over_zeromq_after_a_window_resumes_to_the_same_numbers(gate_ref, tmp_path):
     out = tmp_path / "gate"
-    stopped_run(GATE, out, GATE_SHORT, ["--transport", transport])
+    stopped_run(GATE, out, GATE_SHORT, ["--transport", "zmq"])
     resumed(out)
-    assert (out / "probes.csv").read_bytes() == (gate_ref / "probes.csv").read_bytes()
-    assert (out / "steps_coupling.csv").read_bytes() == (gate_ref / "steps_coupling.csv").read_bytes()
-    assert_same_last_frame(out, gate_ref)
+    assert_same_gate(out, gate_ref)
+
+
+def test_the_gate_in_process_goes_on_from_a_checkpoint_its_files_ran_past(gate_ref, tmp_path):
+    # the uninterrupted run's directory, as a run stopped after its last frame would leave it (a frame, probe rows
+    # and step-log lines past its last checkpoint, at 0.001 s): resumed, it computes its last window again
+    out = tmp_path / "gate"
+    shutil.copytree(gate_ref, out)
+    info = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**info, "status": "interrupted"}))
+    resumed(out, "--transport", "inprocess")
+    assert_same_gate(out, gate_ref)
 
 
 def test_the_gate_with_the_solid_fmu_resumes_to_the_same_numbers(gate_ref, tmp_path):
@@ -175,3 +190,30 @@ def test_the_gate_with_the_solid_fmu_resumes_to_the_same_numbers(gate_ref, tmp_p
         assert all(np.array_equal(frame[name][f], ref[name][f]) for f in ref[name]), name
     interface = interface_indices(load_case(GATE, list(GATE_SHORT))[0])
     assert np.array_equal(frame["solid_interface"]["position"], ref["solid"]["position"][interface])
+
+
+# ------------------------------------------------------------------------------------------ --restart-failed
+def service_pid(coupler: int, kind: str) -> int | None:
+    out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(coupler)], capture_output=True, text=True).stdout
+    pids = [int(line.split()[0]) for line in out.splitlines() if f"sphfsi.{kind}_service" in line]
+    return pids[0] if pids else None
+
+
+@pytest.mark.parametrize("kind", ["solid", pytest.param("fluid", marks=pytest.mark.validation)])
+def test_a_service_killed_mid_run_is_restarted_from_the_last_checkpoint(gate_ref, tmp_path, kind):
+    out = tmp_path / "gate"
+    args = [sys.executable, "-m", "sphfsi", "run", str(GATE), "--out", str(out), "--quiet", "--restart-failed", "1",
+            *sets(*GATE_SHORT)]
+    run = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline, killed = time.monotonic() + 300, None
+    while run.poll() is None and time.monotonic() < deadline and killed is None:
+        if (out / "checkpoints" / "000001.ckpt").exists():
+            killed = service_pid(run.pid, kind)
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.02)
+    _, err = run.communicate(timeout=300)
+    assert killed and run.returncode == 0, err[-1500:]
+    assert "restart 1 of 1: the participants start again from checkpoint 000001.ckpt" in err
+    assert_same_gate(out, gate_ref)
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "completed" and info["resumed"][-1]["restart"] == 1
