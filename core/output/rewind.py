@@ -13,7 +13,7 @@ from pathlib import Path
 import h5py
 
 from .journal import JournaledFile, recover
-from .layout import JOURNAL, RESULT_H5, RESULT_XDMF
+from .layout import JOURNAL, RESULT_H5, RESULT_XDMF, XDMF_GROUP
 
 
 class RewindError(ValueError):
@@ -46,9 +46,10 @@ def xdmf_frames(text: str) -> list[str]:
     return [text[a:b] for a, b in zip(starts, starts[1:] + [end])]
 
 
-def rewind_frames(out_dir, frames: int) -> list[str]:
+def rewind_frames(out_dir, frames: int) -> tuple[list[str], dict[int, str]]:
     """Keep the first `frames` frames of result.h5; returns the XDMF elements of those frames, from result.xdmf
-    (the writer rewrites it with them and goes on)."""
+    (the writer rewrites it with them and goes on), and the kept frames' connectivity datasets by particle count
+    (which the writer's later frames link to, as they would have)."""
     out = Path(out_dir)
     h5_path = out / RESULT_H5
     recover(out)   # a frame half-written when the run was killed
@@ -68,8 +69,14 @@ def rewind_frames(out_dir, frames: int) -> list[str]:
             for name in [n for n in f["frames"] if int(n) >= frames]:
                 del f["frames"][name]
             f["time"].resize((frames,))
+            connectivity = {}
+            for name in sorted(f["frames"]):
+                for group in f["frames"][name].values():
+                    ds = group.get(f"{XDMF_GROUP}/connectivity")
+                    if isinstance(ds, h5py.Dataset):
+                        connectivity.setdefault(ds.shape[0], ds.name)
     except BaseException:
         journal.rollback()
         raise
     journal.commit()
-    return kept
+    return kept, connectivity

@@ -273,7 +273,7 @@ class RunWriter:
         for name in (RESULT_H5, RESULT_XDMF, RUN_JSON):   # of the writer that was killed
             for stale in self.out_dir.glob(f".{name}.*.tmp"):
                 stale.unlink(missing_ok=True)
-        self._frame_xml = rewind_frames(self.out_dir, int(position["frames"]))
+        self._frame_xml, self._connectivity = rewind_frames(self.out_dir, int(position["frames"]))
         self.n_frames = len(self._frame_xml)
         cut(self.probes_path, int(position["probes_bytes"]))
         self._probe_file = open(self.probes_path, "a", encoding="utf-8", newline="")
