@@ -498,20 +498,23 @@ static int load_backend(const model *m, const char *resources, char *err, size_t
     snprintf(candidates[0], sizeof candidates[0], "%s/%s", own_dir, m->backend);
     snprintf(candidates[1], sizeof candidates[1], "%s/../binaries/linux64/%s", resources, m->backend);
     void *h = NULL;
-    const char *why = "not found";
+    char why[1024] = "not found";
+    int missing = 1; /* every error so far was a missing file: a later, other error says more */
     for (int i = 0; i < 2 && h == NULL; i++) {
         if (i == 0 && own_dir[0] == '\0') continue;
         h = dlopen(candidates[i], RTLD_NOW | RTLD_LOCAL);
         if (h == NULL) {
             const char *e = dlerror();
-            if (i == 0 || strstr(why, "No such file") != NULL || strcmp(why, "not found") == 0)
-                why = e ? e : "dlopen failed";
+            int is_missing = e == NULL || strstr(e, "No such file") != NULL;
+            if (missing) snprintf(why, sizeof why, "%s", e ? e : "dlopen failed"); /* copied: dlerror's is reused */
+            missing = missing && is_missing;
         }
     }
     if (h == NULL) {
-        snprintf(err, err_size, "cannot load the FMU's Python backend %s: %s (the host must load libpython with "
-                 "RTLD_GLOBAL, or be started with LD_PRELOAD=libpythonX.Y.so; see the FMU's documentation)",
-                 m->backend, why);
+        snprintf(err, err_size, "cannot load the FMU's Python backend %s: %s%s", m->backend, why,
+                 strstr(why, "undefined symbol") == NULL ? "" : " (the Python C API is missing: the host must load "
+                 "libpython with dlopen(..., RTLD_NOW | RTLD_GLOBAL) first, or be started with "
+                 "LD_PRELOAD=/path/to/libpythonX.Y.so; sphfsi's fmu/README.md)");
         return -1;
     }
 #define RESOLVE(name, ret, args)                                                                              \

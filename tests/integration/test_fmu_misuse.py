@@ -124,6 +124,16 @@ def test_a_parameter_the_case_rejects_is_an_error_of_exit_initialisation(runs):
     assert "cannot build the solid: parameters" in runs["bad_parameter"].stderr
 
 
+def test_a_host_without_libpython_gets_a_failed_instantiation_naming_it(plate, tmp_path):
+    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
+    binary, resources, md = extracted(plate, tmp_path / "plate")
+    run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
+                         text=True, env=host_environment(), timeout=60)
+    assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr   # the host's dlopen of the FMU worked
+    assert "undefined symbol" in run.stderr and "the Python C API is missing: the host must load libpython" in \
+        run.stderr
+
+
 # ------------------------------------------------------------------------------------------ from fmpy, in process
 def test_fmpy_wrong_guid_fails_instantiation(plate, capsys):
     md = fmpy.read_model_description(str(plate))
