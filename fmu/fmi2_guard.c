@@ -737,8 +737,8 @@ static void input_range(const model *m, char *out, size_t size) {
 static const char *unfit(const instance *in, fmi2ValueReference vr, int type, int set, char *why, size_t size) {
     const model *m = in->model;
     char inputs[128];
-    input_range(m, inputs, sizeof inputs);
     if (vr >= m->n || m->vars[vr].type == T_NONE) {
+        input_range(m, inputs, sizeof inputs);
         snprintf(why, size, "value reference %u is no variable of this FMU (it has value references 0..%zu; %s)",
                  vr, m->n - 1, inputs);
         return why;
@@ -763,6 +763,7 @@ static const char *unfit(const instance *in, fmi2ValueReference vr, int type, in
         }
         return NULL;
     }
+    input_range(m, inputs, sizeof inputs);
     snprintf(why, size, "value reference %u (%s) is %s %s: only inputs and parameters can be set (%s)", vr, v->name,
              strchr("aeiou", v->causality[0]) ? "an" : "a", v->causality, inputs);
     return why;
