@@ -181,6 +181,8 @@ class FluidParticipant:
             raise ValueError(f"set_state: not a state of the fluid participant ({what!r}, expected {STATE_FORMAT!r})")
         same_form(self.get_state(), state, "fluid state", resizable=PER_PARTICLE, free=("last",))
         solver = dict(state["solver"])
+        if not all(isinstance(k, str) and isinstance(v, (int, float, str)) for k, v in solver["last"].items()):
+            raise ValueError("set_state: fluid state: solver.last must map names to numbers or words")
         if len({len(solver[k]) for k in PER_PARTICLE}) != 1:
             raise ValueError("set_state: fluid state: the per-particle arrays "
                              f"{', '.join(f'{k} {len(solver[k])}' for k in PER_PARTICLE)} differ in length")

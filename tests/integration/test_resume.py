@@ -15,10 +15,13 @@ import time
 import numpy as np
 import pytest
 
-from sphfsi.core.case import load_case
+from sphfsi.core.case import CaseError, load_case
 from sphfsi.core.interface import interface_indices
 from sphfsi.core.output import read_frames
+from sphfsi.coupler.remote import RemoteParticipant
+from sphfsi.solid_service.participant import SolidParticipant
 from support.cli import run_case, sets, sphfsi
+from support.services import PLATE as PLATE_SOURCE
 from support.paths import DAM, GATE, PLATE
 
 # short runs, each stopped after its first checkpoint past t = 0 with at least a second of computing left
@@ -61,6 +64,28 @@ def assert_same_last_frame(out, ref):
         assert fields.keys() == frame[name].keys()
         for field, values in fields.items():
             assert np.array_equal(frame[name][field], values), (name, field)
+
+
+# ------------------------------------------------------------------------------- a participant's state over ZeroMQ
+def test_a_state_travels_to_a_service_and_one_of_another_form_is_refused(solid_service, plate):
+    case, raw = plate
+    local = SolidParticipant(case, PLATE_SOURCE)
+    local.initialise()
+    local.advance(0.004)
+    with RemoteParticipant(solid_service.endpoint, "solid", raw, PLATE_SOURCE, process=solid_service.process,
+                           secure=solid_service.secure) as remote:
+        remote.initialise()
+        assert remote.set_state(local.get_state()) == 0.004
+        local.advance(0.008)
+        remote.advance(0.008)
+        assert np.array_equal(remote.probe_values(), local.probe_values())   # goes on bit for bit
+        bad = local.get_state()
+        bad["solver"]["x"] = bad["solver"]["x"][:-1]
+        with pytest.raises(CaseError, match=r"solid state\.solver\.x: expected shape"):
+            remote.set_state(bad)
+        with pytest.raises(CaseError, match="not a state of the solid participant"):
+            remote.set_state({"format": "sphfsi-fluid-state-1"})
+        assert np.array_equal(remote.probe_values(), local.probe_values())   # a refused state changes nothing
 
 
 # ---------------------------------------------------------------------------------------------------- the plate
