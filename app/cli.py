@@ -109,21 +109,26 @@ def _parser() -> argparse.ArgumentParser:
 
 def _prepare(args):
     """Load, validate and assemble the scene; every problem becomes a CaseError."""
+    from .sanity import check_run
     case, raw = load_case(args.case, args.overrides)
+    size = check_run(case, args.case)   # before anything is built: a case too large for this machine is refused
     participants = in_process(case, args.case)
     try:
         infos = [p.initialise() for p in participants]
     except ValueError as e:  # geometry that the schema cannot see (e.g. a probe without neighbours)
         raise CaseError(f"{args.case}: {e}") from None
-    return case, raw, participants, infos
+    return case, raw, participants, infos, size
 
 
 def cmd_check(args) -> int:
-    case, raw, participants, infos = _prepare(args)
+    from .sanity import describe as describe_size
+    case, raw, participants, infos, size = _prepare(args)
     end = case.case.end_time
     print(f"case '{case.case.name}' ({args.case}): valid")
     print(f"  end time {end:g} s, output every {case.output.interval:g} s "
-          f"({math.ceil(end / case.output.interval - 1e-9) + 1} frames), probes every {case.probe_interval:g} s")
+          f"({size.frames} frames), probes every {case.probe_interval:g} s")
+    for what, line in describe_size(size):
+        print(f"  {what}: {line}")
     for info in infos:
         if info["kind"] == "solid":
             _print_solid(info, end)
@@ -228,6 +233,11 @@ def cmd_run(args) -> int:
     case, raw = load_case(args.case, args.overrides)
     out = usable_out_dir(Path(args.out or Path("runs") / case.case.name), "--out")
     endpoints = _endpoints(args.connect)
+    from .sanity import check_run, describe as describe_size
+    size = check_run(case, args.case, args.transport, endpoints, args.solid, out)   # before anything is written
+    if not args.quiet:
+        print(f"estimate: {'; '.join(f'{what} {line}' for what, line in describe_size(size))}", file=sys.stderr,
+              flush=True)   # beside the progress lines, which --quiet also drops
     summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport, endpoints=endpoints,
                        solid=args.solid, restart_failed=_restarts(args))
     return _finished(case, out, summary)

@@ -24,6 +24,7 @@ from sphfsi.validation.plotting import plot_run
 from sphfsi.validation.registry import KINDS, write_validation
 
 from ..runner import RunFailed, run_case
+from ..sanity import check_run
 from .points import Point
 
 # statuses of a row
@@ -67,6 +68,7 @@ def _run(task: PointTask, out: Path) -> dict:
     start = time.perf_counter()
     try:
         case, raw = point_case(task.raw, task.source, task.point)
+        check_run(case, task.source, task.transport, out=out)   # too large for this worker, or writing too much
         run_case(case, raw, task.source, out, quiet=True, transport=task.transport)
         columns, data = read_probes(out)
         result = write_validation(out, case, columns, data)

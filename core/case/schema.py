@@ -399,8 +399,8 @@ class Case(Strict):
     @model_validator(mode="after")
     def _intervals_advance_time(self):
         """Every output interval lets time advance between its instants: at least end_time / MAX_INTERVALS, and in
-        a fluid scene at least fluid.time_step.dt_min, the shortest step the fluid may take (an interval below it
-        would cut every step to the interval)."""
+        a fluid scene the frame and probe intervals at least fluid.time_step.dt_min, the shortest step the fluid may
+        take (an interval below it would cut every step to the interval)."""
         end = self.case.end_time
         for key in ("interval", "probe_interval", "checkpoint_interval"):
             value = getattr(self.output, key, None)
@@ -411,9 +411,9 @@ class Case(Strict):
                 continue
             if end / value > MAX_INTERVALS:
                 raise ValueError(f"{name} = {value:g} s: {end / value:.3g} intervals to case.end_time = {end:g} s, "
-                                 f"more than {MAX_INTERVALS:,.0f}: time would stand still between them; choose at least "
-                                 f"case.end_time / {MAX_INTERVALS:,.0f} = {end / MAX_INTERVALS:.3g} s")
-            if self.fluid is not None and value < self.fluid.time_step.dt_min:
+                                 f"more than {MAX_INTERVALS:,.0f}: time would stand still between them; choose at "
+                                 f"least case.end_time / {MAX_INTERVALS:,.0f} = {end / MAX_INTERVALS:.3g} s")
+            if self.fluid is not None and key != "checkpoint_interval" and value < self.fluid.time_step.dt_min:
                 raise ValueError(f"{name} = {value:g} s: below fluid.time_step.dt_min = "
                                  f"{self.fluid.time_step.dt_min:g} s, the shortest step the fluid may take (every step "
                                  f"would be cut to the interval); choose a larger {name.split(' ')[0]}")

@@ -54,3 +54,10 @@ def test_progress_lines_run_to_the_end_time_with_the_time_left(run_with_progress
 
 def test_quiet_prints_no_progress(quiet_run):
     assert _progress(quiet_run[1]) == []
+
+
+def test_the_run_starts_with_its_estimate_unless_quiet(run_with_progress, quiet_run):
+    first = run_with_progress[1].stderr.splitlines()[0]
+    assert first.startswith("estimate: particles 172 solid particles (172 in all); memory about ")
+    assert "output 11 frames, 1,001 probe rows, result.h5 about" in first
+    assert "estimate:" not in quiet_run[1].stderr
