@@ -17,6 +17,19 @@ FMU_FILE = "solid.fmu"       # the FMU of a --solid fmu run, built into its outp
 CONNECT_TIMEOUT = 10.0       # [s] for a named service to answer the handshake
 
 
+# The largest request a launched service takes (ZMQ_MAXMSGSIZE): the case (at most 1 MiB) and batches of interface
+# arrays fit in the base; a checkpoint's set_state carries the participant's whole state, measured at 77 bytes per
+# particle for the fluid and 192 for the solid (coarse gate, dam break, plate), so 2 KiB per particle is ten times
+# that. A message beyond it is dropped by libzmq before it is held.
+MESSAGE_BASE_BYTES = 16 * 1024 * 1024
+MESSAGE_BYTES_PER_PARTICLE = 2048
+
+
+def message_limit(case: Case) -> int:
+    from .sanity import count_particles
+    return MESSAGE_BASE_BYTES + MESSAGE_BYTES_PER_PARTICLE * sum(count_particles(case).values())
+
+
 def scene_kinds(case: Case) -> list[str]:
     """The participants a scene needs, in the coupler's order."""
     return [k for k in KINDS if getattr(case, k) is not None]
@@ -78,7 +91,8 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
                 by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source, liveness, secure))
             from sphfsi.coupler.launcher import remote_participants
             launched = stack.enter_context(remote_participants([k for k in rest if k not in by_kind], raw, source,
-                                                               liveness=liveness))
+                                                               liveness=liveness,
+                                                               max_message_bytes=message_limit(case)))
             by_kind.update({p.kind: p for p in launched})
         yield [by_kind[k] for k in kinds]
 
