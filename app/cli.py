@@ -1,16 +1,19 @@
 """sphfsi: the command line.
 
     sphfsi run CASE.toml [--out DIR] [--set key.path=value ...] [--quiet] [--transport zmq|inprocess]
-               [--solid service|fmu]
+               [--solid service|fmu] [--overwrite]
     sphfsi resume DIR [--quiet] [--transport zmq|inprocess] [--connect KIND=ENDPOINT ...]
     sphfsi study CASE.toml --vary KEY=V1,V2,... [--points 'KEY=V;KEY=V'] [--set ...] [--out DIR] [--workers N]
                  [--scheduler ADDRESS] [--transport inprocess|zmq] [--quiet]
     sphfsi check CASE.toml [--set ...]
     sphfsi plot DIR
+    sphfsi status DIR
+    sphfsi keys generate DIR
     sphfsi serve solid|fluid --endpoint tcp://127.0.0.1:PORT [--parent-pid PID] [--idle-grace S] [--quiet]
 
-Exit status: 0 success, 2 bad input (case file, options), 3 a run that stopped before its end (unstable),
-130 interrupted.
+Exit status: 0 success, 2 bad input (case file, options, an output directory in use or holding a run), 3 a run
+that stopped before its end (unstable), 4 a participant's service or the FMU lost, 130/143 interrupted by
+SIGINT/SIGTERM.
 """
 import argparse
 import math
@@ -20,6 +23,7 @@ from pathlib import Path
 
 from sphfsi.core.case import CaseError, load_case
 from sphfsi.core.case.load import FIDELITIES
+from sphfsi.core.output.lock import RunLock
 from sphfsi.core.protocol.contract import KINDS
 from sphfsi.core.protocol.service import add_serve_arguments
 
@@ -42,9 +46,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
                      help="override a case key, e.g. --set numerics.dx=0.0025 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the run in --out (without it a directory holding a run or other files is refused)")
     run.add_argument("--connect", action="append", default=[], metavar="KIND=ENDPOINT",
                      help="use a service already running at ENDPOINT for that participant (repeatable; the "
                           "others are launched); also [services] in the case")
+    run.add_argument("--curve", metavar="DIR", default=None,
+                     help="CurveZMQ keys for the --connect services: a directory from `sphfsi keys generate` "
+                          "(client.key_secret, server.key); also [services] curve")
     run.add_argument("--transport", choices=TRANSPORTS, default="zmq",
                      help="how the coupler reaches its participants: ZeroMQ services in child processes (default) "
                           "or objects in this process")
@@ -87,6 +96,13 @@ def _parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate a case and print what would run")
     check.add_argument("case")
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
+    keys = sub.add_parser("keys", help="CurveZMQ keys for services started by hand")
+    keys_sub = keys.add_subparsers(dest="keys_command", required=True)
+    keys_generate = keys_sub.add_parser("generate", help="write a server and a client key pair into DIR")
+    keys_generate.add_argument("dir")
+    status = sub.add_parser("status", help="what a run directory holds: running (live or stale), completed, "
+                                           "failed or interrupted")
+    status.add_argument("dir")
     plot = sub.add_parser("plot", help="redraw the plots of a finished run")
     plot.add_argument("dir")
     serve = sub.add_parser("serve", help="serve one participant over ZeroMQ (for a coupler to connect to)")
@@ -238,9 +254,11 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print(f"estimate: {'; '.join(f'{what} {line}' for what, line in describe_size(size))}", file=sys.stderr,
               flush=True)   # beside the progress lines, which --quiet also drops
-    summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport, endpoints=endpoints,
-                       solid=args.solid, restart_failed=_restarts(args))
-    return _finished(case, out, summary)
+    with RunLock.acquire(out, overwrite=args.overwrite):
+        summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport,
+                           endpoints=endpoints, solid=args.solid, curve=args.curve,
+                           restart_failed=_restarts(args))
+        return _finished(case, out, summary)
 
 
 def _restarts(args) -> int:
@@ -266,10 +284,30 @@ def _finished(case, out: Path, summary: dict) -> int:
 
 def cmd_resume(args) -> int:
     from .resume import resume_run
-    case, out, summary = resume_run(Path(args.dir), quiet=args.quiet, transport=args.transport,
-                                    endpoints=_endpoints(args.connect), solid=args.solid,
-                                    restart_failed=_restarts(args))
-    return _finished(case, out, summary)
+    with RunLock.acquire(Path(args.dir), resume=True):
+        case, out, summary = resume_run(Path(args.dir), quiet=args.quiet, transport=args.transport,
+                                        endpoints=_endpoints(args.connect), solid=args.solid,
+                                        restart_failed=_restarts(args))
+        return _finished(case, out, summary)
+
+
+def cmd_keys(args) -> int:
+    from sphfsi.core.protocol import security
+    out = usable_out_dir(Path(args.dir), "keys generate")
+    if any(out.glob("*.key*")):
+        raise CaseError(f"keys generate {out}: holds keys already; choose an empty directory")
+    for path in security.generate(out):
+        print(f"  {path}")
+    print(f"serve with --curve-secret {out / 'server.key_secret'} --allow {out / 'client.key'}; "
+          f"run with --curve {out}")
+    return 0
+
+
+def cmd_status(args) -> int:
+    from .status import run_status
+    line, code = run_status(Path(args.dir))
+    print(line)
+    return code
 
 
 def _plot(out: Path) -> list[Path]:
@@ -337,6 +375,7 @@ def main(argv=None) -> int:
         signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         return {"run": cmd_run, "resume": cmd_resume, "study": cmd_study, "check": cmd_check, "plot": cmd_plot,
+                "status": cmd_status, "keys": cmd_keys,
                 "serve": cmd_serve, "fmu": cmd_fmu}[args.command](args)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)

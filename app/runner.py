@@ -102,7 +102,7 @@ class EventClock:
 
 def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, transport: str = "inprocess",
              endpoints: dict | None = None, solid: str | None = None, resume: dict | None = None,
-             restart_failed: int = 0) -> dict:
+             restart_failed: int = 0, curve: str | None = None) -> dict:
     """Run a case into out_dir; returns the summary also written to run.json. transport "inprocess" calls the
     participants directly; "zmq" talks to one service per participant over ZeroMQ: services already running at
     `endpoints` (kind -> endpoint, e.g. on other hosts; from the command line or the case's [services]) are
@@ -124,7 +124,7 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
     restarts = 0
     while True:
         try:
-            with participants_for(case, raw, source, out_dir, transport, solid, endpoints) as participants:
+            with participants_for(case, raw, source, out_dir, transport, solid, endpoints, curve) as participants:
                 return _run(case, raw, source, out_dir, quiet, participants, transport, solid, resume)
         except (RemoteError, FmuError) as e:
             lost = ParticipantLost(f"service error: {e}" if isinstance(e, RemoteError) else str(e))
@@ -225,6 +225,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 if t < end * (1.0 - 1e-12) and checkpoints.due(t):
                     checkpoint(t)
                 progress.update(t, steps, extra="  ".join(p.status() for p in participants if hasattr(p, "status")))
+                writer.beat()
         except (ParticipantFailure, CouplingFailure) as e:
             log_steps()
             frame(max(t, e.time))  # the state that failed, for diagnosis in ParaView

@@ -203,6 +203,10 @@ class RunWriter:
             "case": case,
             "versions": versions,
             "started": _now(),
+            # who writes this run, and when it last said so (beat()): `sphfsi status` tells a live run from a
+            # stale "running" by these and by the directory's lock (lock.py)
+            "coupler": {"pid": os.getpid(), "host": platform.node()},
+            "heartbeat": _now(),
             **metadata,
         }
         if resume is not None:   # the run goes on: what run.json said of it stays, but for its status
@@ -398,6 +402,14 @@ class RunWriter:
     # -- run.json ----------------------------------------------------------
     def _write_run_json(self) -> None:
         _atomic_write_text(self.run_json_path, _dumps(self._info, indent=2) + "\n")
+
+    def beat(self, every: float = 10.0) -> None:
+        """Record in run.json that the run is alive (`heartbeat`), at most every `every` seconds."""
+        now = _dt.datetime.now(_dt.timezone.utc)
+        if (now - getattr(self, "_last_beat", _dt.datetime.min.replace(tzinfo=_dt.timezone.utc))).total_seconds() \
+                >= every:
+            self._last_beat = now
+            self.update(heartbeat=_now())
 
     @uninterrupted
     def update(self, **info: Any) -> None:
