@@ -252,8 +252,8 @@ def cmd_run(args) -> int:
     from .sanity import check_run, describe as describe_size
     size = check_run(case, args.case, args.transport, endpoints, args.solid, out)   # before anything is written
     if not args.quiet:
-        print(f"estimate: {'; '.join(f'{what} {line}' for what, line in describe_size(size))}", file=sys.stderr,
-              flush=True)   # beside the progress lines, which --quiet also drops
+        # on stdout, as the summary at the end: stderr holds only progress, warnings and the one-line errors
+        print(f"estimate: {'; '.join(f'{what} {line}' for what, line in describe_size(size))}", flush=True)
     with RunLock.acquire(out, overwrite=args.overwrite):
         summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport,
                            endpoints=endpoints, solid=args.solid, curve=args.curve,

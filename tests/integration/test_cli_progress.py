@@ -57,7 +57,7 @@ def test_quiet_prints_no_progress(quiet_run):
 
 
 def test_the_run_starts_with_its_estimate_unless_quiet(run_with_progress, quiet_run):
-    first = run_with_progress[1].stderr.splitlines()[0]
+    first = run_with_progress[1].stdout.splitlines()[0]
     assert first.startswith("estimate: particles 172 solid particles (172 in all); memory about ")
     assert "output 11 frames, 1,001 probe rows, result.h5 about" in first
-    assert "estimate:" not in quiet_run[1].stderr
+    assert "estimate:" not in quiet_run[1].stdout + quiet_run[1].stderr
