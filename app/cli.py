@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="the solid as a participant or as the FMU (default and only choice: as the run did)")
     resume.add_argument("--connect", action="append", default=[], metavar="KIND=ENDPOINT",
                         help="use a service already running at ENDPOINT for that participant (as for run)")
+    resume.add_argument("--curve", metavar="DIR", default=None,
+                        help="CurveZMQ keys for the --connect services (as for run)")
     for command in (run, resume):
         command.add_argument("--restart-failed", type=int, default=0, metavar="N",
                              help="when a participant is lost (its service dies or hangs, the FMU fails), start the "
@@ -287,7 +289,7 @@ def cmd_resume(args) -> int:
     with RunLock.acquire(Path(args.dir), resume=True):
         case, out, summary = resume_run(Path(args.dir), quiet=args.quiet, transport=args.transport,
                                         endpoints=_endpoints(args.connect), solid=args.solid,
-                                        restart_failed=_restarts(args))
+                                        restart_failed=_restarts(args), curve=args.curve)
         return _finished(case, out, summary)
 
 

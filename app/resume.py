@@ -13,7 +13,7 @@ from .runner import run_case, vias
 
 
 def resume_run(out: Path, quiet: bool = False, transport: str | None = None, endpoints: dict | None = None,
-               solid: str | None = None, restart_failed: int = 0):
+               solid: str | None = None, restart_failed: int = 0, curve: str | None = None):
     """Resume the run in `out`; returns (case, out, summary) as run_case. Bad input (not a run directory, a run
     that completed, no usable checkpoint, another solid than the run's) is a CaseError, before anything runs."""
     if not (out / "run.json").is_file():
@@ -44,5 +44,5 @@ def resume_run(out: Path, quiet: bool = False, transport: str | None = None, end
         print(f"resuming '{case.case.name}' in {out} from checkpoint {path.name} at t = {content['time']:g} s",
               file=sys.stderr, flush=True)
     summary = run_case(case, raw, source, out, quiet=quiet, transport=transport, endpoints=endpoints, solid=ran_with,
-                       resume=content, restart_failed=restart_failed)
+                       resume=content, restart_failed=restart_failed, curve=curve)
     return case, out, summary

@@ -35,7 +35,8 @@ def calls(solid_service, plate):
     case, raw = plate
     local = SolidParticipant(case, PLATE)
     got = {}
-    with RemoteParticipant(solid_service.endpoint, "solid", raw, PLATE, process=solid_service.process) as remote:
+    with RemoteParticipant(solid_service.endpoint, "solid", raw, PLATE, process=solid_service.process,
+                           secure=solid_service.secure) as remote:
         got["kind"], got["service_pid"] = remote.kind, remote.service_pid
         got["initialise"] = local.initialise(), remote.initialise()
         got["offers"] = {op: (hasattr(local, op), hasattr(remote, op))
@@ -145,18 +146,18 @@ def test_remote_still_serves_after_the_participants_error(calls):
 
 
 def test_service_refuses_a_handshake_of_another_protocol_version(solid_service):
-    reply = Channel(solid_service.endpoint).request("handshake", protocol=99)
+    reply = Channel(solid_service.endpoint, secure=solid_service.secure).request("handshake", protocol=99)
     assert not reply.ok and reply.error["code"] == wire.VERSION_MISMATCH and "99" in reply.error["message"]
 
 
 def test_coupler_of_another_protocol_version_gets_one_clear_error(solid_service, plate, monkeypatch):
     monkeypatch.setattr(wire, "PROTOCOL_VERSION", wire.PROTOCOL_VERSION + 1)  # this coupler speaks another one
     with pytest.raises(RemoteError) as e:
-        RemoteParticipant(solid_service.endpoint, "solid", plate[1], PLATE, timeout=10)
+        RemoteParticipant(solid_service.endpoint, "solid", plate[1], PLATE, timeout=10, secure=solid_service.secure)
     assert e.value.code == wire.VERSION_MISMATCH
     assert solid_service.endpoint in str(e.value) and "protocol version" in str(e.value)
 
 
 def test_wrong_kind_is_refused(solid_service, plate):
     with pytest.raises(RemoteError, match="serves a 'solid' participant, expected 'fluid'"):
-        RemoteParticipant(solid_service.endpoint, "fluid", plate[1], PLATE, timeout=10)
+        RemoteParticipant(solid_service.endpoint, "fluid", plate[1], PLATE, timeout=10, secure=solid_service.secure)

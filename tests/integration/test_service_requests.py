@@ -11,7 +11,7 @@ from support.services import ask, raw_socket, req
 
 @pytest.fixture
 def sock(solid_service):
-    s = raw_socket(solid_service.endpoint)
+    s = raw_socket(solid_service.endpoint, solid_service.secure)
     yield s
     s.close(linger=0)
 
@@ -36,7 +36,7 @@ def _failed_initialise(sock, bad_case):
 
 def requests(raw, bad_case) -> dict:
     """Each bad (or good) request: (frames, expected error code or None for an answer, expected seq, the state
-    the service must be in first: None, "failed" (after a failed initialise) or "initialised")."""
+    the service must be in first: None, "failed" (initialised, then a failed initialise) or "initialised")."""
     return {
         "not msgpack": ((b"\xc1\xc1 not msgpack",), wire.BAD_MESSAGE, None, None),
         "empty": ((b"",), wire.BAD_MESSAGE, None, None),
@@ -48,9 +48,9 @@ def requests(raw, bad_case) -> dict:
         "dunder operation": ((req(5, "__class__"),), wire.UNKNOWN_OPERATION, 5, None),
         "initialise without a case": ((req(6, "initialise"),), wire.BAD_MESSAGE, 6, None),
         "initialise a bad case": ((req(7, "initialise", bad_case, "bad.toml"),), wire.BAD_INPUT, 7, None),
-        # the failed initialise left no participant
-        "advance after a failed initialise": ((req(8, "advance", 0.001),), wire.NOT_INITIALISED, 8, "failed"),
-        "probe_values after a failed initialise": ((req(9, "probe_values"),), wire.NOT_INITIALISED, 9, "failed"),
+        # a failed initialise changes nothing: the participant initialised before it still serves
+        "advance after a failed initialise": ((req(8, "advance", 0.001),), None, 8, "failed"),
+        "probe_values after a failed initialise": ((req(9, "probe_values"),), None, 9, "failed"),
         "initialise after a failed one": ((req(10, "initialise", raw, "plate.toml"),), None, 10, "failed"),
         "advance without a time": ((req(11, "advance"),), wire.BAD_MESSAGE, 11, "initialised"),
         "advance to a string": ((req(12, "advance", "soon"),), wire.BAD_MESSAGE, 12, "initialised"),
@@ -79,6 +79,7 @@ NAMES = list(requests({}, {}))
 def test_request_gets_its_error_code_or_its_answer(sock, raw, bad_case, name):
     frames, code, seq, before = requests(raw, bad_case)[name]
     if before == "failed":
+        _initialised(sock, raw)
         _failed_initialise(sock, bad_case)
     elif before == "initialised":
         _initialised(sock, raw)

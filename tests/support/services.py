@@ -12,11 +12,14 @@ PLATE = str(paths.PLATE)
 FAST = ["numerics.dx=0.005", "case.end_time=0.01"]
 
 
-def raw_socket(endpoint):
-    """A REQ socket to the endpoint that waits 20 s at most for a reply."""
+def raw_socket(endpoint, secure=None):
+    """A REQ socket to the endpoint that waits 20 s at most for a reply; `secure`: the CURVE client options of a
+    launched service (ServiceHandle.secure), which answers no one else."""
     sock = zmq.Context.instance().socket(zmq.REQ)
     sock.setsockopt(zmq.LINGER, 0)
     sock.setsockopt(zmq.RCVTIMEO, 20000)
+    if secure is not None:
+        secure(sock)
     sock.connect(endpoint)
     return sock
 
