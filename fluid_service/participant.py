@@ -3,7 +3,7 @@ import numpy as np
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points, same_form
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
 from sphfsi.core.kernel import SUPPORT, w
 
 from .free_surface import FREE_SURFACE, SPLASH
@@ -136,6 +136,7 @@ class FluidParticipant:
         return self.solver.time_step()
 
     def advance(self, t: float) -> dict:
+        check_forward(t, self.solver.t, "fluid")
         try:
             steps = self.solver.advance_to(t, hold=self._hold)
         except (FluidInstability, PPEError) as e:

@@ -1,7 +1,7 @@
 """The solid as a coupling participant: translates the coupler's calls into solver calls."""
 import numpy as np
 
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points, same_form
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
 from sphfsi.core.case.schema import Case
 from sphfsi.core.interface import interface_indices
 from sphfsi.core.probes import MaterialProbes
@@ -57,6 +57,7 @@ class SolidParticipant:
         self.solver.set_external_force(self.interface, points(forces, "interface loads", len(self.interface)))
 
     def advance(self, t: float) -> dict:
+        check_forward(t, self.solver.t, "solid")
         try:
             steps = self.solver.advance_to(t)
         except SolidInstability as e:

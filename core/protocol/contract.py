@@ -45,6 +45,14 @@ class CallOutOfOrder(ValueError):
     """A participant operation called in a state that does not allow it (restore before any save)."""
 
 
+def check_forward(t: float, now: float, who: str) -> None:
+    """An advance goes forward (or stays: a no-op): one to an earlier time than the participant's is a call out of
+    order, whoever sent it (the coupler rewinds with restore or set_state, never with advance)."""
+    if t < now - 1e-9 * max(abs(now), 1e-6):
+        raise CallOutOfOrder(f"advance to t = {t:.9g} s: the {who} is at t = {now:.9g} s already; advance only goes "
+                             f"forward (restore or set_state go back)")
+
+
 class BadValues(ValueError):
     """Well-formed numbers that no participant can take: complex or non-finite."""
 

@@ -14,6 +14,7 @@ def plate():
 
 @pytest.fixture(scope="session")
 def solid_service():
-    """A solid service launched by the coupler's ServiceGroup, shared by the tests that talk to one."""
-    with ServiceGroup() as group:
+    """A solid service launched by the coupler's ServiceGroup, shared by the tests that talk to one. Between those
+    tests nobody sends it heartbeats: it is told to wait an hour for word, not the default 120 s."""
+    with ServiceGroup(liveness={"coupler_timeout": 3600.0}) as group:
         yield group.launch("solid")

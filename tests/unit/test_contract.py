@@ -78,3 +78,24 @@ def test_points_refuses_other_shapes_naming_what(value):
 def test_points_refuses_a_count_other_than_the_interfaces():
     with pytest.raises(ValueError, match=r"loads have shape \(3, 2\), the interface has 4 particles"):
         points(np.ones((3, 2)), "loads", 4)
+
+
+@pytest.mark.parametrize("case_file, overrides", [("oscillating_plate.toml", ["numerics.dx=0.005"]),
+                                                  ("hydrostatic_tank.toml", ["numerics.dx=0.02"])],
+                         ids=["solid", "fluid"])
+def test_advance_goes_forward_only(case_file, overrides):
+    """An advance to an earlier time is a call out of order (bad input over the wire), not silently nothing;
+    one to the current time is a no-op."""
+    from sphfsi.app.participants import in_process
+    from sphfsi.core.case import load_case
+    from sphfsi.core.protocol.contract import CallOutOfOrder
+    from support.paths import CASES
+    case, _ = load_case(CASES / case_file, overrides)
+    participant, = in_process(case, case_file)
+    participant.initialise()
+    participant.advance(0.002)
+    before = participant.probe_values()
+    participant.advance(0.002)
+    with pytest.raises(CallOutOfOrder, match="advance only goes forward"):
+        participant.advance(0.001)
+    assert np.array_equal(np.asarray(participant.probe_values(), dtype=float), np.asarray(before, dtype=float))
