@@ -31,16 +31,13 @@ import secrets
 import struct
 from pathlib import Path
 
-import msgpack
-import numpy as np
+from sphfsi.core.protocol import wire
 
 FOLDER = "checkpoints"       # under the run directory
 KEEP = 2                     # checkpoints kept: the newest and the one before it
 MAGIC = b"SPHFSICK"
 VERSION = 1
 _HEADER = struct.Struct("<8sIQ32s")
-_ARRAY_EXT = 1
-_ARRAY_KINDS = "biufc"
 _NAME = re.compile(r"^(\d{6,})\.ckpt$")
 
 
@@ -48,30 +45,12 @@ class CheckpointError(ValueError):
     """A checkpoint file that cannot be used; the message says why (truncated, corrupt, another format)."""
 
 
-def _default(obj):
-    if isinstance(obj, np.ndarray):
-        if obj.dtype.kind not in _ARRAY_KINDS or obj.dtype.fields is not None:
-            raise TypeError(f"a checkpoint cannot hold numpy arrays of dtype {obj.dtype}")
-        return msgpack.ExtType(_ARRAY_EXT, msgpack.packb([obj.dtype.str, list(obj.shape), obj.tobytes(order="C")],
-                                                         use_bin_type=True))
-    if isinstance(obj, np.generic):
-        return obj.item()
-    raise TypeError(f"a checkpoint cannot hold values of type {type(obj).__name__}")
-
-
-def _ext_hook(code: int, data: bytes):
-    if code != _ARRAY_EXT:
-        raise CheckpointError(f"unknown msgpack extension type {code}")
-    dtype_str, shape, raw = msgpack.unpackb(data, raw=False)
-    dtype = np.dtype(dtype_str)
-    if dtype.kind not in _ARRAY_KINDS or dtype.fields is not None:
-        raise CheckpointError(f"array of dtype {dtype_str!r}")
-    return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
-
-
 def encode(content: dict) -> bytes:
     """The whole file for `content` (header and payload)."""
-    payload = msgpack.packb(content, default=_default, use_bin_type=True)
+    try:   # the participants' own wire encoding: arrays as extension type 1, nothing pickled
+        payload = wire.encode(content)
+    except wire.WireError as e:
+        raise TypeError(f"a checkpoint cannot hold this content: {e}") from None
     return _HEADER.pack(MAGIC, VERSION, len(payload), hashlib.sha256(payload).digest()) + payload
 
 
@@ -91,11 +70,9 @@ def decode(data: bytes) -> dict:
     if hashlib.sha256(payload).digest() != digest:
         raise CheckpointError("corrupt: checksum mismatch")
     try:
-        content = msgpack.unpackb(payload, raw=False, ext_hook=_ext_hook)
-    except CheckpointError:
-        raise
-    except Exception as e:   # cannot happen for a file this module wrote: the checksum matched
-        raise CheckpointError(f"undecodable payload ({type(e).__name__}: {e})") from None
+        content = wire.decode(payload)
+    except wire.WireError as e:   # cannot happen for a file this module wrote: the checksum matched
+        raise CheckpointError(f"undecodable payload ({e})") from None
     if not isinstance(content, dict):
         raise CheckpointError(f"payload is a {type(content).__name__}, not a map")
     return content
