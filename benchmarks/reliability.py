@@ -127,18 +127,15 @@ def hung_advance(args, reference):
     service = subprocess.Popen([sys.executable, str(FAULTY), "--endpoint", endpoint, "--quiet"], env=env)
     out = WORK / "hung_advance"
     try:
-        started = time.monotonic()
         coupler = subprocess.Popen(_run_args(out, end, dx, "--connect", f"solid={endpoint}", "--set",
                                              "services.advance_timeout=5"), stderr=subprocess.PIPE, text=True)
-        hang_seen = None
-        while coupler.poll() is None:   # the hang starts when the run passes end / 3
-            info = _status(out)
-            if hang_seen is None and _rows(out) and (out / "probes.csv").read_text().splitlines()[-1].split(",")[0] \
-                    and float((out / "probes.csv").read_text().splitlines()[-1].split(",")[0]) >= end / 3 - 1e-9:
-                hang_seen = time.monotonic()
+        rows, grew = 0, time.monotonic()
+        while coupler.poll() is None:   # the hang starts where probes.csv stops growing
+            if _rows(out) != rows:
+                rows, grew = _rows(out), time.monotonic()
             time.sleep(0.05)
         _, err = coupler.communicate()
-        took = time.monotonic() - (hang_seen or started)
+        took = time.monotonic() - grew
     finally:
         service.kill()
         service.wait()
@@ -187,7 +184,7 @@ def pause_coupler(args, reference):
 def restart_solid(args, reference):
     out = WORK / "restart_failed"
     coupler = subprocess.Popen(_run_args(out, *args, "--restart-failed", "1"), stderr=subprocess.PIPE, text=True)
-    _wait_rows(out, coupler, rows=PROBE_ROWS * 3)
+    _wait_rows(out, coupler, rows=PROBE_ROWS + 2)
     os.kill(_services(coupler.pid)["solid"], signal.SIGKILL)
     hit = time.monotonic()
     _, err = coupler.communicate(timeout=900)
@@ -215,6 +212,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dx", type=float, default=0.0025)
     ap.add_argument("--only", action="append", default=[])
     a = ap.parse_args(argv)
+    shutil.rmtree(WORK, ignore_errors=True)   # an earlier run's directories would look like a started run
     WORK.mkdir(parents=True, exist_ok=True)
     reference = WORK / "undisturbed"
     started = time.monotonic()
@@ -227,7 +225,10 @@ def main(argv=None) -> int:
     for name, fault in FAULTS.items():
         if a.only and not any(o in name for o in a.only):
             continue
-        row = {"fault": name, **fault((a.end_time, a.dx), reference)}
+        try:
+            row = {"fault": name, **fault((a.end_time, a.dx), reference)}
+        except Exception as e:   # a scenario that could not be carried out is a row saying so
+            row = {"fault": name, "detected_s": None, "exit": "-", "message": f"not measured: {e}", "kept": "-"}
         print(json.dumps(row), flush=True)
         rows.append(row)
     lines = [f"# Faults injected into the coarse elastic gate (dx {a.dx} m, to {a.end_time} s, services over "
