@@ -12,9 +12,11 @@ def plate():
     return load_case(PLATE, FAST)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def solid_service():
-    """A solid service launched by the coupler's ServiceGroup, shared by the tests that talk to one. Between those
-    tests nobody sends it heartbeats: it is told to wait an hour for word, not the default 120 s."""
+    """A solid service launched by the coupler's ServiceGroup, shared by one module's tests that talk to one.
+    Between those tests nobody sends it heartbeats: it is told to wait an hour for word, not the default 120 s.
+    One per module, because a RemoteParticipant's heartbeats set that wait back to its own (120 s), which the
+    modules run in between could outlast."""
     with ServiceGroup(liveness={"coupler_timeout": 3600.0}) as group:
         yield group.launch("solid")

@@ -19,11 +19,24 @@ QUICK = ["--quiet", "--set", "numerics.dx=0.005"]
 FOREIGN_OPS = ("shutdown", "initialise", "save", "advance")
 
 
+def _children_command_lines(parent_pid: int) -> list[list[str]]:
+    """The command lines of a process's children, whole, as any local process can read them (from /proc: `ps`
+    cuts them to the terminal's width)."""
+    children = subprocess.run(["ps", "-o", "pid=", "--ppid", str(parent_pid)], capture_output=True,
+                              text=True).stdout.split()
+    lines = []
+    for pid in children:
+        try:
+            lines.append(open(f"/proc/{pid}/cmdline", "rb").read().decode().split("\0"))
+        except OSError:
+            continue   # exited meanwhile
+    return lines
+
+
 def _service_endpoint(coupler_pid: int) -> str:
-    for line in subprocess.run(["ps", "-o", "args=", "--ppid", str(coupler_pid)], capture_output=True,
-                               text=True).stdout.splitlines():
-        if "sphfsi.solid_service" in line:
-            return line.split("--endpoint ")[1].split()[0]
+    for args in _children_command_lines(coupler_pid):
+        if "sphfsi.solid_service" in args:
+            return args[args.index("--endpoint") + 1]
     raise AssertionError("no solid service")
 
 
@@ -82,9 +95,8 @@ def test_launched_service_keys_are_not_on_its_command_line(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while True:
-            args = subprocess.run(["ps", "-o", "args=", "--ppid", str(coupler.pid)], capture_output=True,
-                                  text=True).stdout
-            if "solid_service" in args:
+            args = " ".join(" ".join(line) for line in _children_command_lines(coupler.pid))
+            if "solid_service" in args and "--endpoint" in args:
                 break
             assert time.monotonic() < deadline
             time.sleep(0.05)
