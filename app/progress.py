@@ -14,10 +14,14 @@ class Progress:
         self.start = time.perf_counter()
         self._last = self.start
 
-    def update(self, t: float, steps: int, force: bool = False, extra: str = "") -> None:
+    def update(self, t: float, steps: int, force: bool = False, extra="") -> None:
+        """`extra`: text for the end of the line, or a function giving it (called only when a line is printed:
+        it may ask services for their status)."""
         now = time.perf_counter()
         if self.quiet or (not force and now - self._last < self.interval):
             return
+        if callable(extra):
+            extra = extra()
         self._last = now
         wall = now - self.start
         frac = min(t / self.end_time, 1.0) if self.end_time > 0 else 1.0

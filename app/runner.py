@@ -89,6 +89,21 @@ class EventClock:
     def next_time(self) -> float:
         return min([self.end] + [k * dt for k, dt in zip(self.counts, self.intervals)])
 
+    def plan(self, stop, limit: int) -> list[float]:
+        """The next instants, the counters left as they are: up to the first on which the first interval's event
+        falls (an output frame), `stop(t)` holds (a checkpoint) or the run ends, at most `limit` of them."""
+        counts = list(self.counts)
+        times = []
+        try:
+            while True:
+                t = self.next_time()
+                first_due = self.due(t)[0] if self.intervals else False
+                times.append(t)
+                if first_due or t >= self.end * (1.0 - 1e-12) or stop(t) or len(times) >= limit:
+                    return times
+        finally:
+            self.counts = counts
+
     def due(self, t: float) -> list[bool]:
         """Which events fall on t (advancing their counters)."""
         hits = []
@@ -159,7 +174,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
     before = {"steps": 0, "clock": None, "wall_time": 0.0, "warnings": 0}
     if resume is not None:
         before = _restore(resume, participants, scheme, out_dir)
-    columns = [c for p in participants for c in p.probe_columns()] + scheme.probe_columns()
+    columns = scheme.row_columns()
     end = case.case.end_time
     t = 0.0 if resume is None else float(resume["time"])
     progress = Progress(end, case.output.progress_interval, quiet, start_time=t)
@@ -178,7 +193,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
 
         def probes(t):
             if columns:
-                writer.write_probes(t, [v for p in participants for v in p.probe_values()] + scheme.probe_values())
+                writer.write_probes(t, scheme.probe_row())
 
         kinds = [p.kind for p in participants if hasattr(p, "step_records")] + (["coupling"] if case.coupled else [])
         logged = {} if resume is None else resume["output"]["steps"]
@@ -212,19 +227,25 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
         try:
             if resume is None:
                 checkpoint(t)
-            while t < end * (1.0 - 1e-12):
-                t_next = clock.next_time()
-                steps += scheme.advance(t_next)
-                log_steps()
-                t = t_next
+            def reached(t_reached, new_steps, row):
+                """The scheme reached an instant of the plan: its probe row, and at the plan's last a frame."""
+                nonlocal t, steps
+                t, steps = t_reached, steps + new_steps
                 frame_due, probe_due = clock.due(t)
-                if probe_due or t >= end * (1.0 - 1e-12):
-                    probes(t)
+                if columns and (probe_due or t >= end * (1.0 - 1e-12)):
+                    writer.write_probes(t, row)
                 if frame_due or t >= end * (1.0 - 1e-12):
                     frame(t)
+
+            while t < end * (1.0 - 1e-12):
+                # instants up to the next frame or checkpoint in one call: a scheme without coupling asks a
+                # service for many probe rows in one round trip (a coupled one goes instant by instant anyway)
+                scheme.advance_sampled(clock.plan(checkpoints.due, scheme.instants_per_call), reached)
+                log_steps()
                 if t < end * (1.0 - 1e-12) and checkpoints.due(t):
                     checkpoint(t)
-                progress.update(t, steps, extra="  ".join(p.status() for p in participants if hasattr(p, "status")))
+                progress.update(t, steps, extra=lambda: "  ".join(p.status() for p in participants
+                                                                  if hasattr(p, "status")))
                 writer.beat()
         except (ParticipantFailure, CouplingFailure) as e:
             log_steps()

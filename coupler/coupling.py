@@ -42,14 +42,70 @@ def _next_window_end(t, t_end, dt_max):
     return t_end if n == 1 else t + (t_end - t) / n
 
 
-class Uncoupled:
+def sample(participant, times) -> tuple[list, Exception | None]:
+    """Advance `participant` through `times` in order, reading its probe values at each: ([(steps, values)] of
+    the times it reached, the ParticipantFailure that stopped it or None). A participant that does this in one
+    go (a service: one round trip for many times) is asked to."""
+    sampled = getattr(participant, "advance_sampled", None)
+    if sampled is not None:
+        return sampled(times)
+    results = []
+    for t in times:
+        try:
+            steps = participant.advance(t)
+        except ParticipantFailure as e:
+            return results, e
+        results.append((steps, participant.probe_values()))
+    return results, None
+
+
+class _Sampling:
+    """advance_sampled(times, reached): advance through the instants `times` (probe and output instants), calling
+    reached(t, steps, row) at each, `row` being the probe row then; a coupled scheme exchanges with its
+    participants between instants anyway, so it advances and asks them one instant at a time."""
+
+    instants_per_call = 1   # how many instants the run loop gives advance_sampled at most
+
+    def row_columns(self) -> list[str]:
+        """The probe row's columns: each participant's, then the scheme's own."""
+        return [c for p in self.participants for c in p.probe_columns()] + self.probe_columns()
+
+    def probe_row(self) -> list[float]:
+        return [v for p in self.participants for v in p.probe_values()] + self.probe_values()
+
+    def advance_sampled(self, times, reached) -> None:
+        for t in times:
+            steps = self.advance(t)
+            reached(t, steps, self.probe_row())
+
+
+class Uncoupled(_Sampling):
     name = "none"
+    instants_per_call = 256
 
     def __init__(self, participants):
         self.participants = participants
 
     def advance(self, t_end: float) -> int:
         return sum(sum(p.advance(t_end).values()) for p in self.participants)
+
+    def advance_sampled(self, times, reached) -> None:
+        """Each participant on its own through all the instants (nothing couples them: the same numbers as
+        instant by instant), so that a service is asked once for many rows; the rows up to the first instant
+        one of them did not reach are given, then its failure raised."""
+        times = list(times)
+        done = []
+        failure = None
+        for p in self.participants:
+            results, failure = sample(p, times)
+            done.append(results)
+            if failure is not None:
+                times = times[:len(results)]   # the others need not go past it
+                break
+        for k, t in enumerate(times[:min(len(r) for r in done)]):
+            reached(t, sum(sum(r[k][0].values()) for r in done), [v for r in done for v in r[k][1]])
+        if failure is not None:
+            raise failure
 
     def records(self) -> list[dict]:
         return []
@@ -77,9 +133,10 @@ class Uncoupled:
         return []
 
 
-class _Coupled:
+class _Coupled(_Sampling):
     def __init__(self, solid, fluid):
         self.solid, self.fluid = solid, fluid
+        self.participants = [solid, fluid]
         self.t = 0.0
         self.windows = 0
         self._records = []

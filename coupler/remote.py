@@ -224,6 +224,8 @@ FETCHED_WITH_ADVANCE = ("interface_kinematics", "interface_loads", "time_step")
 # before anything it asks); an error in one is reported by that request.
 DEFERRED = tuple(op.name for op in OPERATIONS.values() if op.answer == "nothing")
 _CHANGES_STATE = tuple(op.name for op in OPERATIONS.values() if op.changes_state)
+# instants per round trip of advance_sampled: an advance and a probe reading each, within the batch's limit
+SAMPLED_PER_BATCH = wire.MAX_BATCH_ITEMS // 2
 
 
 def _fresh(value):
@@ -373,23 +375,58 @@ class RemoteParticipant:
         fetched = self._fetched if op == "advance" else []
         items += [[q, []] for q in fetched]
         self._pending = []
-        reply = self._request(op, [items], timeout, label=op, record=False)
-        stats = self._channel.stats
-        if not reply.ok:
-            stats.add(op, self._channel.last_round_trip, None)
-            raise_error(reply.error, self.who, self.endpoint, op)
-        results = reply.result
-        if not (isinstance(results, list) and len(results) == len(items)
-                and all(isinstance(r, list) and len(r) == 2 and isinstance(r[1], (int, float)) for r in results)):
-            raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: malformed reply to a batch of "
-                                                f"{len(items)} requests", self.endpoint)
-        busy = [float(r[1]) for r in results]
-        for (item_op, _), b in zip(items[:main], busy):
-            stats.add(item_op, b, b, requests=0)
-        stats.add(op, self._channel.last_round_trip - sum(busy) + busy[main], busy[main])
+        results, error = self._send_batch(items, main, timeout)
+        if error is not None:
+            raise_error(error, self.who, self.endpoint, op)
         for q, (value, b) in zip(fetched, results[main + 1:]):
             self._answers[q] = [value, float(b)]
         return results[main][0]
+
+    def _send_batch(self, items: list, main: int, timeout) -> tuple[list, dict | None]:
+        """Send `items` in one batch: ([[result, busy]] of the items that ran, the error reply's error or None).
+        Each item is accounted under its own operation; the transport's share goes to item `main`'s."""
+        op = items[main][0]
+        reply = self._request(op, [items], timeout, label=op, record=False)
+        stats = self._channel.stats
+        results = reply.result if reply.ok else reply.error.get("done", [])
+        count = len(items) if reply.ok else min(int(reply.error.get("index", 0)), len(items))
+        if not (isinstance(results, list) and len(results) == count
+                and all(isinstance(r, list) and len(r) == 2 and isinstance(r[1], (int, float)) for r in results)):
+            if not reply.ok:   # an error without (well-formed) results of the items before it: none counted
+                stats.add(op, self._channel.last_round_trip, None)
+                return [], reply.error
+            raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: malformed reply to a batch of "
+                                                f"{len(items)} requests", self.endpoint)
+        busy = [float(r[1]) for r in results]
+        for k, ((item_op, _), b) in enumerate(zip(items, busy)):
+            if k != main:
+                stats.add(item_op, b, b, requests=0)
+        own = busy[main] if main < len(busy) else None
+        stats.add(op, self._channel.last_round_trip - sum(busy) + (own or 0.0), own)
+        return results, None if reply.ok else reply.error
+
+    def advance_sampled(self, times) -> tuple[list, Exception | None]:
+        """Advance through `times`, the probe values read at each, in batches of SAMPLED_PER_BATCH instants (one
+        round trip each instead of two per instant): ([(steps, values)] of the instants reached, the
+        ParticipantFailure that stopped it or None). Anything but a participant failure is raised."""
+        done = []
+        times = [float(t) for t in times]
+        while len(done) < len(times):
+            self._answers.clear()
+            first = len(self._pending)   # held-back setters go first, in the first batch
+            room = max(1, min(SAMPLED_PER_BATCH, (wire.MAX_BATCH_ITEMS - first) // 2))
+            chunk = times[len(done):len(done) + room]
+            items = self._pending + [item for t in chunk for item in (["advance", [t]], ["probe_values", []])]
+            self._pending = []
+            results, error = self._send_batch(items, first, "long")
+            answers = [r[0] for r in results[first:]]
+            done += [(answers[k], answers[k + 1]) for k in range(0, len(answers) - 1, 2)]
+            if error is not None:
+                try:
+                    raise_error(error, self.who, self.endpoint, "advance")
+                except ParticipantFailure as failure:
+                    return done, failure
+        return done, None
 
     # ------------------------------------------------------------------------------- participant operations
     # (the others are made from the contract below the class)

@@ -86,9 +86,9 @@ def _argument(value, name: str, kind: str, op: str):
 
 
 class _BatchItemFailed(Exception):
-    def __init__(self, op: str, index: int, cause: Exception):
+    def __init__(self, op: str, index: int, cause: Exception, done: list):
         super().__init__(str(cause))
-        self.op, self.index, self.cause = op, index, cause
+        self.op, self.index, self.cause, self.done = op, index, cause, done
 
 
 class Service:
@@ -128,16 +128,17 @@ class Service:
             result = self.dispatch(req.op, req.args)
             return wire.encode_reply(req.seq, result, busy=time.perf_counter() - start)
         except _BatchItemFailed as failed:
-            return self._error_reply(req.seq, failed.op, failed.cause, item=failed.index)
+            return self._error_reply(req.seq, failed.op, failed.cause, item=failed.index, done=failed.done)
         except Exception as e:
             return self._error_reply(req.seq, req.op, e)
         finally:
             self.working = False
             self.served += 1
 
-    def _error_reply(self, seq, op: str, e: Exception, item: int | None = None) -> bytes:
-        """The error reply for exception `e` raised by operation `op` (item `item` of a batch)."""
-        where = {} if item is None else {"op": op, "index": item}
+    def _error_reply(self, seq, op: str, e: Exception, item: int | None = None, done: list | None = None) -> bytes:
+        """The error reply for exception `e` raised by operation `op` (item `item` of a batch, after the items
+        `done`)."""
+        where = {} if item is None else {"op": op, "index": item, "done": done}
         if isinstance(e, ServiceError):
             return wire.encode_error(seq, e.code, str(e), **where)
         name = type(e).__name__
@@ -222,7 +223,7 @@ class Service:
             try:
                 result = self.dispatch(op, op_args)
             except Exception as e:
-                raise _BatchItemFailed(op, index, e) from None
+                raise _BatchItemFailed(op, index, e, results) from None
             results.append([result, time.perf_counter() - start])
         return results
 

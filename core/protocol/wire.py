@@ -167,7 +167,8 @@ def encode_reply(seq: int | None, result: Any = None, busy: float | None = None)
 
 
 def encode_error(seq: int | None, code: str, message: str, time: float | None = None,
-                 exception: str | None = None, op: str | None = None, index: int | None = None) -> bytes:
+                 exception: str | None = None, op: str | None = None, index: int | None = None,
+                 done: list | None = None) -> bytes:
     error = {"code": code, "message": str(message)}
     if time is not None:
         error["time"] = float(time)
@@ -176,6 +177,7 @@ def encode_error(seq: int | None, code: str, message: str, time: float | None = 
     if op is not None:   # a batch's failing item: its operation and position
         error["op"] = op
         error["index"] = int(index)
+        error["done"] = list(done or [])   # [result, busy] of the items before it, which took effect
     return encode({"protocol": PROTOCOL_VERSION, "type": REPLY, "seq": seq, "error": error})
 
 

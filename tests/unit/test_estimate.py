@@ -48,9 +48,12 @@ def test_a_quiet_machine_gets_no_busy_remark():
 
 
 def test_other_processes_cpu_is_seen_and_this_ones_is_not():
+    # against what the machine's other processes use anyway (a test run beside this one, a busy CI host)
+    with OthersLoad() as baseline:
+        time.sleep(0.5)
     with OthersLoad() as quiet:
         sum(i * i for i in range(3_000_000))                         # this process busy: not counted
-    assert quiet.cores is not None and quiet.cores < 0.5
+    assert baseline.cores is not None and quiet.cores is not None and quiet.cores < baseline.cores + 0.5
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         time.sleep(0.3)
@@ -59,4 +62,4 @@ def test_other_processes_cpu_is_seen_and_this_ones_is_not():
     finally:
         hog.kill()
         hog.wait()
-    assert busy.cores > 0.6
+    assert busy.cores > min(baseline.cores + 0.6, 1.5)   # a whole core more, unless the others had them all
