@@ -1,7 +1,7 @@
 """sphfsi: the command line.
 
     sphfsi run CASE.toml [--out DIR] [--set key.path=value ...] [--quiet] [--transport zmq|inprocess]
-               [--solid service|fmu] [--overwrite]
+               [--solid service|fmu] [--overwrite] [--threads N]
     sphfsi resume DIR [--quiet] [--transport zmq|inprocess] [--connect KIND=ENDPOINT ...]
     sphfsi study CASE.toml --vary KEY=V1,V2,... [--points 'KEY=V;KEY=V'] [--set ...] [--out DIR] [--workers N]
                  [--scheduler ADDRESS] [--transport inprocess|zmq] [--quiet]
@@ -21,11 +21,12 @@ import os
 import sys
 from pathlib import Path
 
+from sphfsi.core import thread_count
 from sphfsi.core.case import CaseError, load_case
 from sphfsi.core.case.load import FIDELITIES
 from sphfsi.core.output.lock import RunLock
 from sphfsi.core.protocol.contract import KINDS
-from sphfsi.core.protocol.service import add_serve_arguments
+from sphfsi.core.protocol.service import add_serve_arguments, add_threads_argument
 
 from .participants import SOLIDS, TRANSPORTS, in_process
 
@@ -98,6 +99,8 @@ def _parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate a case and print what would run")
     check.add_argument("case")
     check.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
+    for command in (run, resume, check):
+        add_threads_argument(command)
     keys = sub.add_parser("keys", help="CurveZMQ keys for services started by hand")
     keys_sub = keys.add_subparsers(dest="keys_command", required=True)
     keys_generate = keys_sub.add_parser("generate", help="write a server and a client key pair into DIR")
@@ -376,6 +379,11 @@ def main(argv=None) -> int:
         import signal
         signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
+        if args.command in ("run", "resume", "check"):   # before numba starts (serve: in run_serve)
+            try:
+                thread_count.apply(thread_count.requested(args.threads)[0])
+            except ValueError as e:
+                raise CaseError(str(e)) from None
         return {"run": cmd_run, "resume": cmd_resume, "study": cmd_study, "check": cmd_check, "plot": cmd_plot,
                 "status": cmd_status, "keys": cmd_keys,
                 "serve": cmd_serve, "fmu": cmd_fmu}[args.command](args)

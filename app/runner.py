@@ -2,6 +2,8 @@
 import sys
 from pathlib import Path
 
+import numba
+
 from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.output import RunWriter, StepLog
@@ -48,6 +50,17 @@ def reached(participant) -> str:
     if isinstance(participant, FmuParticipant):
         return f"FMU {participant.path.name} driven through fmpy in this process"
     return "in this process"
+
+
+def kernel_threads(participants) -> dict:
+    """kind -> the numba threads its kernels may use (a service's as its handshake said)."""
+    def count(p):
+        if isinstance(p, TimedParticipant):
+            p = p.wrapped
+        if isinstance(p, RemoteParticipant):
+            return p.service_info.get("threads")
+        return numba.get_num_threads()
+    return {p.kind: count(p) for p in participants}
 
 
 def built_models(participants, infos, scheme) -> dict:
@@ -179,7 +192,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
     t = 0.0 if resume is None else float(resume["time"])
     progress = Progress(end, case.output.progress_interval, quiet, start_time=t)
     meta = {"source": source, "participants": infos, "coupling": scheme.name, "transport": transport,
-            "solid": solid, "models": built_models(participants, infos, scheme)}
+            "solid": solid, "models": built_models(participants, infos, scheme), "threads": kernel_threads(participants)}
     position = None if resume is None else {**resume["output"], "time": t, "checkpoint": resume["sequence"],
                                             **{k: resume[k] for k in ("restart", "after") if k in resume}}
     checkpoints = Checkpoints(out_dir, raw, case.checkpoint_interval, participants, scheme, vias(case, solid),

@@ -13,8 +13,9 @@ import numba
 
 
 def threads_for(n_items: int, items_per_thread: int) -> int:
-    """Threads worth using for a loop over n_items: one per items_per_thread, at least 1, at most numba's."""
-    return max(1, min(numba.config.NUMBA_NUM_THREADS, n_items // max(1, items_per_thread)))
+    """Threads worth using for a loop over n_items: one per items_per_thread, at least 1, at most the calling
+    thread's count (numba's pool, or fewer: --threads, core/thread_count.py)."""
+    return max(1, min(numba.get_num_threads(), n_items // max(1, items_per_thread)))
 
 
 @contextmanager

@@ -30,6 +30,7 @@ import time
 import zmq
 from zmq.utils.monitor import recv_monitor_message
 
+from sphfsi.core import thread_count
 from sphfsi.core.case import CaseError, validate_case
 
 from . import security, wire
@@ -83,6 +84,12 @@ def _argument(value, name: str, kind: str, op: str):
         raise ServiceError(wire.BAD_INPUT, str(e)) from None
     except ValueError as e:
         raise ServiceError(wire.BAD_MESSAGE, str(e)) from None
+
+
+def _kernel_threads() -> int | None:
+    """The main thread's numba thread count (what the participant's kernels run on), None before numba loads."""
+    numba = sys.modules.get("numba")
+    return None if numba is None else int(numba.get_num_threads())
 
 
 class _BatchItemFailed(Exception):
@@ -159,7 +166,7 @@ class Service:
     def handshake_info(self) -> dict:
         return {"protocol": wire.PROTOCOL_VERSION, "kind": self.kind, "capabilities": list(self.capabilities),
                 "service_operations": list(wire.CONTROL_OPERATIONS), "pid": os.getpid(),
-                "initialised": self.participant is not None}
+                "initialised": self.participant is not None, "threads": _kernel_threads()}
 
     def dispatch(self, op: str, args: list):
         if op in ("handshake", "shutdown") and args:
@@ -521,6 +528,7 @@ def add_serve_arguments(ap: argparse.ArgumentParser) -> None:
                     help="a client public key file (DIR/client.key) admitted under --curve-secret (repeatable)")
     ap.add_argument("--insecure", action="store_true",
                     help="allow binding an address other hosts can reach without CURVE (warns)")
+    add_threads_argument(ap)
     ap.add_argument("--no-pdeathsig", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--quiet", action="store_true", help="no log lines on stderr")
 
@@ -538,12 +546,19 @@ def _keys(args):
     return keys
 
 
+def add_threads_argument(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--threads", type=int, default=None, metavar="N",
+                    help="threads of the participants' numba kernels, 1 to the cores (default: SPHFSI_THREADS, "
+                         "else numba's: every core); launched services get the same")
+
+
 def run_serve(kind: str, factory, args) -> int:
     """Serve with the options of add_serve_arguments; Ctrl-C ends the service with status 130."""
     prepare_process()
     try:
+        thread_count.apply(thread_count.requested(args.threads)[0])
         keys = _keys(args)
-    except security.KeyError_ as e:
+    except (security.KeyError_, ValueError) as e:
         print(f"{kind} service: error: {e}", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     refusal = security.check_bind(args.endpoint, keys is not None, args.insecure)

@@ -1,5 +1,6 @@
 """The `sphfsi` command line as the tests run it: in a subprocess, from the checkout, as a user would."""
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -7,9 +8,10 @@ from pathlib import Path
 from support.paths import ROOT
 
 
-def sphfsi(*args, cwd=None, timeout=1200) -> subprocess.CompletedProcess:
+def sphfsi(*args, cwd=None, timeout=1200, env=None) -> subprocess.CompletedProcess:
+    """`env`: variables set for this command on top of the tests' environment."""
     return subprocess.run([sys.executable, "-m", "sphfsi", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or ROOT, timeout=timeout)
+                          cwd=cwd or ROOT, timeout=timeout, env=None if env is None else {**os.environ, **env})
 
 
 def sets(*overrides) -> list[str]:

@@ -98,7 +98,7 @@ def test_kernel_threads_follow_the_solid_size():
     import numba
     from sphfsi.core.threads import threads_for
     assert threads_for(410, 300) == 1 and threads_for(0, 300) == 1
-    assert threads_for(10 ** 6, 300) == numba.config.NUMBA_NUM_THREADS
+    assert threads_for(10 ** 6, 300) == numba.get_num_threads()
 
 
 def test_kernel_threads_set_the_count_and_restore_the_callers():
