@@ -37,6 +37,10 @@ VARIANTS = {
                       {"NUMBA_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "passive"}),
     "2 omp spin 20k": ("OpenMP, GOMP_SPINCOUNT=20000 (the services' setting)",
                        {"NUMBA_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "20000"}),
+    "2 omp spin 300": ("OpenMP, GOMP_SPINCOUNT=300", {"NUMBA_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": "omp",
+                                                     "GOMP_SPINCOUNT": "300"}),
+    "2 omp spin 3000": ("OpenMP, GOMP_SPINCOUNT=3000", {"NUMBA_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": "omp",
+                                                       "GOMP_SPINCOUNT": "3000"}),
     "2 workqueue": ("numba's own workqueue layer", {"NUMBA_NUM_THREADS": "2",
                                                     "NUMBA_THREADING_LAYER": "workqueue"}),
     # the `tbb` wheel puts libtbb.so.12 in <venv>/lib, where numba's tbbpool does not look by itself

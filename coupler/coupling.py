@@ -255,14 +255,18 @@ class Implicit(_Coupled):
     name = "implicit"
 
     def __init__(self, solid, fluid, acceleration, tolerance: float, max_iterations: int,
-                 on_not_converged: str = "warn"):
+                 on_not_converged: str = "warn", scaling: str = "none", predictor: str = "velocity"):
         super().__init__(solid, fluid)
         self.acceleration = acceleration
         self.tolerance = tolerance
         self.max_iterations = max_iterations
         self.on_not_converged = on_not_converged
+        self.scaling = scaling        # "window": the velocities accelerated times the window's length
+        self.predictor = predictor    # "acceleration": the first guess to second order
         self._x0 = None
         self._u_last = None
+        self._u_before = None         # the window before the last one's late velocity, and its mid-time
+        self._dt_last = None          # the last window's length
 
     def window(self, t_next: float) -> int:
         solid, fluid = self.solid, self.fluid
@@ -273,18 +277,26 @@ class Implicit(_Coupled):
             self._x0 = x_n.copy()
         dt = t_next - self.t
         t_mid = self.t + 0.5 * dt
-        # first guess: the structure carried across the window with its late velocity of the last window
+        # first guess: the structure carried across the window with its late velocity of the last window (and
+        # that velocity's change over the last two windows, to second order)
         u = v_n.copy() if self._u_last is None else self._u_last
         x = x_n + dt * u
-        # the iteration's vector: interface positions, then velocities (the fluid needs both); converged on the
-        # positions (iteration.displacement_residual)
+        if self.predictor == "acceleration" and self._u_before is not None:
+            # the late velocities are means over windows' last halves, i.e. at a quarter window before their ends
+            a = (self._u_last - self._u_before) / self._dt_last
+            lag = 0.25 * self._dt_last                   # u(t_n) = u_last + lag a
+            x = x + (dt * lag + 0.5 * dt * dt) * a
+            u = u + (lag + 0.75 * dt) * a                # the new window's late velocity
+        # the iteration's vector: interface positions, then velocities (the fluid needs both; times the window's
+        # length with scaling "window"); converged on the positions (iteration.displacement_residual)
         shape, n = x.shape, x.size
+        scale = dt if self.scaling == "window" else 1.0
         steps = 0
         loads = None
 
         def evaluate(z):
             nonlocal steps, loads
-            fluid.set_interface_kinematics(z[:n].reshape(shape), z[n:].reshape(shape))
+            fluid.set_interface_kinematics(z[:n].reshape(shape), (z[n:] / scale).reshape(shape))
             steps += sum(fluid.advance(t_next).values())
             loads = fluid.interface_loads()
             solid.set_interface_loads(loads)
@@ -293,7 +305,7 @@ class Implicit(_Coupled):
             steps += sum(solid.advance(t_next).values())
             x_t, _ = solid.interface_kinematics()
             u_t = (x_t - x_mid) / (t_next - t_mid)      # the late-window velocity (module docstring)
-            return np.concatenate([x_t.ravel(), u_t.ravel()])
+            return np.concatenate([x_t.ravel(), scale * u_t.ravel()])
 
         def retry():
             solid.restore()
@@ -307,7 +319,8 @@ class Implicit(_Coupled):
             return residuals[-1]
 
         try:
-            result = iterate_window(evaluate, np.concatenate([x.ravel(), u.ravel()]), self.acceleration, residual,
+            result = iterate_window(evaluate, np.concatenate([x.ravel(), scale * u.ravel()]), self.acceleration,
+                                    residual,
                                     self.tolerance, self.max_iterations, retry)
         except ParticipantFailure as e:
             if len(residuals) >= 2 and residuals[-1] > residuals[0]:   # the iteration was diverging: the cause
@@ -322,18 +335,21 @@ class Implicit(_Coupled):
         self.iterations += result.iterations
         if not result.converged:
             self._not_converged(residuals)
-        self._u_last = result.answer[n:].reshape(shape)
+        self._u_before, self._dt_last = self._u_last, dt
+        self._u_last = result.answer[n:].reshape(shape) / scale
         self.last_loads = np.asarray(loads)
         self.last_iterations, self.last_residual = result.iterations, result.residual
         self._records.append({"window": self.windows + 1, "t": t_next, "iterations": result.iterations,
                               "residual": result.residual, "converged": int(result.converged),
+                              "first_residual": residuals[0],   # how far the first guess was off
                               "force_x": float(self.last_loads[:, 0].sum()),
                               "force_y": float(self.last_loads[:, 1].sum())})
         return steps
 
 
     def state_extra(self) -> dict:
-        return {"x0": _array(self._x0), "u_last": _array(self._u_last), "acceleration": self.acceleration.state(),
+        return {"x0": _array(self._x0), "u_last": _array(self._u_last), "u_before": _array(self._u_before),
+                "dt_last": self._dt_last, "acceleration": self.acceleration.state(),
                 "acceleration_kind": self.acceleration.name}
 
     def set_state_extra(self, state: dict) -> None:
@@ -341,6 +357,7 @@ class Implicit(_Coupled):
             raise ValueError(f"coupler state: of a {state['acceleration_kind']} acceleration, this coupling has "
                              f"{self.acceleration.name}")
         self._x0, self._u_last = _array(state["x0"]), _array(state["u_last"])
+        self._u_before, self._dt_last = _array(state["u_before"]), state["dt_last"]
         self.acceleration.set_state(state["acceleration"])
 
     def description(self) -> dict:
@@ -348,7 +365,8 @@ class Implicit(_Coupled):
         acceleration = {"kind": a.name, **{k: getattr(a, k) for k in ("omega", "initial_omega", "reuse_windows")
                                           if hasattr(a, k)}}
         return {"scheme": self.name, "acceleration": acceleration, "tolerance": self.tolerance,
-                "max_iterations": self.max_iterations, "on_not_converged": self.on_not_converged}
+                "max_iterations": self.max_iterations, "on_not_converged": self.on_not_converged,
+                "scaling": self.scaling, "predictor": self.predictor}
 
     def _residuals(self, residuals: list[float]) -> str:
         return (f"the interface residual went {residuals[0]:.3g} -> {residuals[-1]:.3g} over {len(residuals)} "
@@ -397,4 +415,4 @@ def make_scheme(case, participants):
     a = c.acceleration
     params = {"reuse_windows": a.reuse_windows} if a.kind == "iqn_ils" else {}
     return Implicit(solid, fluid, make_acceleration(a.kind, omega=a.omega, **params), c.tolerance,
-                    c.max_iterations, c.on_not_converged)
+                    c.max_iterations, c.on_not_converged, scaling=a.scaling, predictor=c.predictor)

@@ -375,16 +375,17 @@ class RemoteParticipant:
         fetched = self._fetched if op == "advance" else []
         items += [[q, []] for q in fetched]
         self._pending = []
-        results, error = self._send_batch(items, main, timeout)
+        results, error = self._send_batch(items, main, timeout, kept=len(fetched))
         if error is not None:
             raise_error(error, self.who, self.endpoint, op)
         for q, (value, b) in zip(fetched, results[main + 1:]):
             self._answers[q] = [value, float(b)]
         return results[main][0]
 
-    def _send_batch(self, items: list, main: int, timeout) -> tuple[list, dict | None]:
+    def _send_batch(self, items: list, main: int, timeout, kept: int = 0) -> tuple[list, dict | None]:
         """Send `items` in one batch: ([[result, busy]] of the items that ran, the error reply's error or None).
-        Each item is accounted under its own operation; the transport's share goes to item `main`'s."""
+        Each item is accounted under its own operation, except the last `kept` (answers kept for later calls,
+        accounted when those come); the transport's share goes to item `main`'s."""
         op = items[main][0]
         reply = self._request(op, [items], timeout, label=op, record=False)
         stats = self._channel.stats
@@ -398,7 +399,7 @@ class RemoteParticipant:
             raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: malformed reply to a batch of "
                                                 f"{len(items)} requests", self.endpoint)
         busy = [float(r[1]) for r in results]
-        for k, ((item_op, _), b) in enumerate(zip(items, busy)):
+        for k, ((item_op, _), b) in enumerate(zip(items[:len(items) - kept], busy)):
             if k != main:
                 stats.add(item_op, b, b, requests=0)
         own = busy[main] if main < len(busy) else None

@@ -24,3 +24,31 @@ __path__ = pkgutil.extend_path(__path__, __name__)
 # numpy loads its BLAS, hence here, in the package every module of the project is imported through.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+
+
+def _tbb_threading_layer() -> None:
+    """numba's parallel loops on Intel TBB (work stealing) where the `tbb` wheel is installed and the user chose
+    no layer: beside another busy process, OpenMP's two threads took 2.0-2.2x the time of one thread, TBB's
+    1.07-1.34x (benchmarks/results/threads.md), idle 0.65 against OpenMP's 0.62, the same numbers to the last
+    bit. The wheel puts libtbb.so.12 in <prefix>/lib, where numba's TBB pool does not look: it is loaded here,
+    globally, before numba, so that the pool finds it already there and numba's default order (TBB first, then
+    OpenMP) takes it; in every process of a run, as each imports this package (a launched service inherits
+    the environment, not the loaded library)."""
+    if os.environ.get("NUMBA_THREADING_LAYER", "default") not in ("default", "tbb"):
+        return   # the user chose another layer
+    import ctypes
+    from importlib import metadata
+    try:
+        files = metadata.files("tbb") or []
+    except metadata.PackageNotFoundError:
+        return
+    for f in files:
+        if f.name == "libtbb.so.12":
+            try:
+                ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
+            except OSError:
+                pass     # not loadable here: numba goes on to OpenMP
+            return
+
+
+_tbb_threading_layer()

@@ -239,6 +239,10 @@ class CouplingAcceleration(Strict):
     kind: Literal["constant", "aitken", "iqn_ils"] = "iqn_ils"
     omega: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
     reuse_windows: Annotated[int, Field(ge=0, le=100)] = 0
+    # how the interface velocities enter the accelerated vector beside the positions: as they are ("none", m/s
+    # beside m: the velocities' thousand-times larger numbers decide IQN-ILS's least squares) or times the window's
+    # length ("window": both halves lengths of like size)
+    scaling: Literal["none", "window"] = "none"
 
 
 class Coupling(Strict):
@@ -251,6 +255,9 @@ class Coupling(Strict):
     # a window that reaches max_iterations above the tolerance: a warning line and a count in run.json ("warn"), or
     # the end of the run ("stop"). A diverging window (its residual grew past the displacement) always stops.
     on_not_converged: Literal["warn", "stop"] = "warn"
+    # the implicit window's first guess of the interface: carried with the last window's late velocity
+    # ("velocity"), or with its change over the last two windows too ("acceleration": second order)
+    predictor: Literal["velocity", "acceleration"] = "velocity"
     acceleration: CouplingAcceleration = CouplingAcceleration()
 
 

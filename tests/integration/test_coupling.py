@@ -154,11 +154,15 @@ class _RecordingFluid:
         self.received.pop()
 
 
-def test_implicit_fluid_gets_end_positions_and_the_late_window_velocity():
+@pytest.mark.parametrize("scaling, predictor, reuse", [("none", "velocity", 0), ("window", "velocity", 5),
+                                                       ("window", "acceleration", 5)])
+def test_implicit_fluid_gets_end_positions_and_the_late_window_velocity(scaling, predictor, reuse):
     """Per window the fluid ends with the solid's end-of-window positions and the solid's mean velocity over the
-    window's last half, (x(t1) - x(t1 - dt/2)) / (dt/2), not its instantaneous velocity (coupler/coupling.py)."""
+    window's last half, (x(t1) - x(t1 - dt/2)) / (dt/2), not its instantaneous velocity (coupler/coupling.py),
+    whichever scaling of the velocities, first guess and reuse of past windows the iteration takes."""
     solid, fluid = _PrescribedSolid(), _RecordingFluid()
-    s = Implicit(solid, fluid, make_acceleration("iqn_ils", initial_omega=0.5), tolerance=1e-10, max_iterations=20)
+    s = Implicit(solid, fluid, make_acceleration("iqn_ils", initial_omega=0.5, reuse_windows=reuse), tolerance=1e-10,
+                 max_iterations=20, scaling=scaling, predictor=predictor)
     dt = 2e-4
     s.advance(5 * dt)
     assert s.windows == 5 and len(fluid.received) == 5
@@ -169,6 +173,18 @@ def test_implicit_fluid_gets_end_positions_and_the_late_window_velocity():
         late = (solid.x(t1) - solid.x(t1 - dt / 2)) / (dt / 2)
         assert np.allclose(v, late, rtol=0, atol=1e-9)
         assert not np.allclose(v, solid.A * solid.omega * np.cos(solid.omega * t1), rtol=0, atol=1e-6)
+
+
+def test_second_order_first_guess_is_closer_for_a_smooth_motion():
+    """For a smooth interface motion the second-order guess (the change of the late velocity over the last two
+    windows too) starts each window nearer its fixed point than the first-order one (first_residual, logged)."""
+    first = {}
+    for predictor in ("velocity", "acceleration"):
+        s = Implicit(_PrescribedSolid(), _RecordingFluid(), make_acceleration("iqn_ils", initial_omega=0.5),
+                     tolerance=1e-10, max_iterations=20, predictor=predictor)
+        s.advance(20 * 2e-4)
+        first[predictor] = np.median([r["first_residual"] for r in s.records()[2:]])
+    assert first["acceleration"] < 0.1 * first["velocity"], first
 
 
 def test_structure_without_interface_is_bad_input():

@@ -1,0 +1,125 @@
+"""Implicit coupling variants on the gate and the baffle: iterations per window, wall time and the peak.
+
+    python benchmarks/implicit_coupling.py [--cases gate,baffle] [--variants NAME,...] [--gate-dx 0.0025]
+                                           [--baffle-dx 0.0073] [--end-time T] [--name implicit_coupling]
+
+Each variant is a set of case keys ([coupling] and [coupling.acceleration]) run with `sphfsi run --transport
+inprocess --threads 1` (one thread: two variants' times are comparable on a machine that is not idle); variants
+alternated within each case. Reported per run: windows, mean evaluations per window (run.json coupling_summary),
+how many windows needed one, the first guess's residual (median over windows, from steps_coupling.csv), wall time,
+and the validation's peak (gate: tip x and its time; baffle: its tip's peak). Default: the draft resolutions
+to their case's end time, where all variants are cheap enough to run side by side.
+
+Writes benchmarks/results/NAME.md (and appends to NAME.jsonl).
+"""
+import argparse
+import csv
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+
+from results_io import record_result  # noqa: E402  (benchmarks/)
+
+CASES = {"gate": ROOT / "cases" / "elastic_gate.toml", "baffle": ROOT / "cases" / "elastic_baffle.toml"}
+VARIANTS = {
+    "iqn_ils": ("IQN-ILS, no reuse, velocities in m/s (the case as written)", ()),
+    "reuse 5": ("IQN-ILS reusing the last 5 windows' columns", ("coupling.acceleration.reuse_windows=5",)),
+    "scaled": ("IQN-ILS, velocities times the window length", ("coupling.acceleration.scaling=window",)),
+    "scaled + reuse 5": ("both", ("coupling.acceleration.scaling=window", "coupling.acceleration.reuse_windows=5")),
+    "scaled + reuse 10": ("both, 10 windows", ("coupling.acceleration.scaling=window",
+                                               "coupling.acceleration.reuse_windows=10")),
+    "scaled + reuse 20": ("both, 20 windows", ("coupling.acceleration.scaling=window",
+                                               "coupling.acceleration.reuse_windows=20")),
+    "2nd-order guess": ("first guess to second order", ("coupling.predictor=acceleration",)),
+    "scaled + reuse 5 + 2nd order": ("all three", ("coupling.acceleration.scaling=window",
+                                                   "coupling.acceleration.reuse_windows=5",
+                                                   "coupling.predictor=acceleration")),
+    "aitken": ("Aitken relaxation", ("coupling.acceleration.kind=aitken",)),
+}
+
+
+def _run(case: Path, sets, out: Path) -> dict:
+    cmd = [sys.executable, "-m", "sphfsi", "run", str(case), "--out", str(out), "--quiet", "--overwrite",
+           "--transport", "inprocess", "--threads", "1"]
+    for s in sets:
+        cmd += ["--set", s]
+    result = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    run = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+    row = {"status": run.get("status", f"exit {result.returncode}"), "exit": result.returncode,
+           "message": run.get("message", result.stderr.strip().splitlines()[-1] if result.stderr.strip() else "")}
+    if not run:
+        return row
+    summary = run.get("coupling_summary", {})
+    with open(out / "steps_coupling.csv") as f:
+        windows = list(csv.DictReader(f))
+    first = [float(w["first_residual"]) for w in windows if w.get("first_residual")]
+    row.update(wall_s=float(run.get("wall_time", float("nan"))), windows=summary.get("windows"),
+               mean_iterations=summary.get("mean_iterations"), not_converged=summary.get("not_converged"),
+               one_pass=sum(1 for w in windows if int(w["iterations"]) == 1) / max(1, len(windows)),
+               first_residual_median=statistics.median(first) if first else None)
+    with open(out / "probes.csv") as f:   # the tip probe: the first displacement column
+        probes = list(csv.DictReader(f))
+    tip = next(c for c in probes[0] if c.endswith("_x") and not c.startswith("interface"))
+    peak = max(probes, key=lambda r: float(r[tip]))
+    row["peak"] = {"peak_x_m": float(peak[tip]), "peak_x_time_s": float(peak["t"])}
+    row["tip_x"] = [float(r[tip]) for r in probes]   # the history, to compare variants whole
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="gate,baffle")
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--gate-dx", default="0.0025")
+    ap.add_argument("--baffle-dx", default="0.0073")
+    ap.add_argument("--end-time", default=None, help="case.end_time for every run (default: each case's own)")
+    ap.add_argument("--name", default="implicit_coupling")
+    args = ap.parse_args(argv)
+    names = [v.strip() for v in args.variants.split(",") if v.strip()]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="sphfsi_implicit_") as tmp:
+        for case in [c.strip() for c in args.cases.split(",") if c.strip()]:
+            base = [f"numerics.dx={args.gate_dx if case == 'gate' else args.baffle_dx}"]
+            if args.end_time:
+                base.append(f"case.end_time={args.end_time}")
+            for name in names:
+                row = {"case": case, "variant": name, **_run(CASES[case], [*base, *VARIANTS[name][1]],
+                                                              Path(tmp) / f"{case}_{len(rows)}")}
+                rows.append(row)
+                print(json.dumps({k: v for k, v in row.items() if k != "tip_x"}), flush=True)
+    lines = [f"# Implicit coupling variants ({time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores)",
+             "", f"`python benchmarks/implicit_coupling.py --cases {args.cases} --gate-dx {args.gate_dx} --baffle-dx "
+             f"{args.baffle_dx}{' --end-time ' + args.end_time if args.end_time else ''}`, in process on one thread, "
+             "one run each, variants alternated. Iterations: evaluations of the fluid and the solid per window.", "",
+             "| case | variant | status | windows | iterations / window | one pass | first residual (median) | "
+             "wall [s] | peak | tip history vs the first variant |", "|---|---|---|---|---|---|---|---|---|---|"]
+    first = {}
+    for r in rows:
+        ref = first.setdefault(r["case"], r.get("tip_x"))
+        both = min(len(ref or []), len(r.get("tip_x") or []))
+        diff = (f"{1000 * max(abs(a - b) for a, b in zip(ref[:both], r['tip_x'][:both])):.2f} mm"
+                if both else "")
+        peak = r.get("peak", {})
+        peak_text = ", ".join(f"{k} {v * 1000:.2f} mm" if not k.endswith("time_s") else f"at {v:.3f} s"
+                              for k, v in peak.items())
+        lines.append(f"| {r['case']} | {r['variant']} | {r['status']} | {r.get('windows', '')} | "
+                     f"{r.get('mean_iterations') or float('nan'):.2f} | {100 * r.get('one_pass', 0):.0f} % | "
+                     f"{r.get('first_residual_median') or float('nan'):.2g} | {r.get('wall_s', float('nan')):.1f} | "
+                     f"{peak_text} | {diff} |")
+    summary = "\n".join(lines) + "\n"
+    print(summary)
+    record_result(args.name, {"date": time.strftime("%Y-%m-%d %H:%M"), "argv": sys.argv[1:], "rows": rows}, summary)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
