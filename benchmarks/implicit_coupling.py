@@ -30,20 +30,28 @@ sys.path.insert(0, str(Path(__file__).parent))
 from results_io import record_result  # noqa: E402  (benchmarks/)
 
 CASES = {"gate": ROOT / "cases" / "elastic_gate.toml", "baffle": ROOT / "cases" / "elastic_baffle.toml"}
+# every variant spells out both keys the defaults changed in (so that it means the same after a change)
+_PLAIN = ("coupling.acceleration.reuse_windows=0", "coupling.acceleration.scaling=none")
 VARIANTS = {
-    "iqn_ils": ("IQN-ILS, no reuse, velocities in m/s (the case as written)", ()),
-    "reuse 5": ("IQN-ILS reusing the last 5 windows' columns", ("coupling.acceleration.reuse_windows=5",)),
-    "scaled": ("IQN-ILS, velocities times the window length", ("coupling.acceleration.scaling=window",)),
+    "iqn_ils": ("IQN-ILS, no reuse, velocities in m/s (the default until 2026-12)", _PLAIN),
+    "reuse 5": ("IQN-ILS reusing the last 5 windows' columns", ("coupling.acceleration.reuse_windows=5",
+                                                              "coupling.acceleration.scaling=none")),
+    "scaled": ("IQN-ILS, velocities times the window length", ("coupling.acceleration.reuse_windows=0",
+                                                             "coupling.acceleration.scaling=window")),
     "scaled + reuse 5": ("both", ("coupling.acceleration.scaling=window", "coupling.acceleration.reuse_windows=5")),
-    "scaled + reuse 10": ("both, 10 windows", ("coupling.acceleration.scaling=window",
-                                               "coupling.acceleration.reuse_windows=10")),
+    "scaled + reuse 10": ("both, 10 windows (the default)", ("coupling.acceleration.scaling=window",
+                                                            "coupling.acceleration.reuse_windows=10")),
     "scaled + reuse 20": ("both, 20 windows", ("coupling.acceleration.scaling=window",
                                                "coupling.acceleration.reuse_windows=20")),
-    "2nd-order guess": ("first guess to second order", ("coupling.predictor=acceleration",)),
+    "2nd-order guess": ("first guess to second order", (*_PLAIN, "coupling.predictor=acceleration")),
     "scaled + reuse 5 + 2nd order": ("all three", ("coupling.acceleration.scaling=window",
                                                    "coupling.acceleration.reuse_windows=5",
                                                    "coupling.predictor=acceleration")),
-    "aitken": ("Aitken relaxation", ("coupling.acceleration.kind=aitken",)),
+    "aitken": ("Aitken relaxation", ("coupling.acceleration.kind=aitken", *_PLAIN)),
+    "AMG every step": ("the default coupling (scaled + reuse 10), a new AMG hierarchy every fluid step",
+                                          ("coupling.acceleration.scaling=window",
+                                           "coupling.acceleration.reuse_windows=10",
+                                           "fluid.pressure_solver.amg_reuse=1")),
 }
 
 

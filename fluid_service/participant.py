@@ -173,14 +173,19 @@ class FluidParticipant:
         """The whole fluid state (the solver's, with its boundary sets, and the structure's last kinematics), for
         a checkpoint."""
         kinematics_v = None if self._kinematics_v is None else self._kinematics_v.copy()
+        # the pressure solver's kept AMG hierarchy, as the matrix it was made from: resumed, the same ones follow
         return {"format": STATE_FORMAT, "solver": self.solver.save_state(), "kinematics_time": self._kinematics_time,
-                "kinematics_v": kinematics_v}
+                "kinematics_v": kinematics_v, "ppe": self.solver.ppe.reuse_state()}
 
     def set_state(self, state: dict) -> float:
         if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
             what = state.get("format") if isinstance(state, dict) else type(state).__name__
             raise ValueError(f"set_state: not a state of the fluid participant ({what!r}, expected {STATE_FORMAT!r})")
-        same_form(self.get_state(), state, "fluid state", resizable=PER_PARTICLE, free=("last",))
+        # the PPE's kept hierarchy varies in size with the matrix: checked by the pressure solver itself
+        reference = {k: v for k, v in self.get_state().items() if k != "ppe"}
+        ppe_state = state.get("ppe")
+        same_form(reference, {k: v for k, v in state.items() if k != "ppe"}, "fluid state", resizable=PER_PARTICLE,
+                  free=("last",))
         solver = dict(state["solver"])
         if not all(isinstance(k, str) and isinstance(v, (int, float, str)) for k, v in solver["last"].items()):
             raise ValueError("set_state: fluid state: solver.last must map names to numbers or words")
@@ -196,6 +201,10 @@ class FluidParticipant:
                              "or both None")
         if v is not None:
             v = points(v, "set_state: fluid state: kinematics_v", self.interface_size()).copy()
+        try:
+            self.solver.ppe.set_reuse_state(ppe_state)
+        except ValueError as e:
+            raise ValueError(f"set_state: fluid state: {e}") from None
         self.solver.restore_state(solver)
         self._kinematics_time, self._kinematics_v = t, v
         return self.solver.t

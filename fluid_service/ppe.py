@@ -154,19 +154,34 @@ class PressureSolver:
             "ilu_gmres"     incomplete LU preconditioning restarted GMRES
             "amg"           algebraic multigrid V-cycle (pyamg, Ruge-Stuben by default, or "sa" for smoothed
                             aggregation) preconditioning BiCGSTAB
-    The preconditioner is rebuilt for every call because the particles, and so the matrix, change every step.
+    The ILU preconditioners are rebuilt for every call. The AMG hierarchy serves up to `amg_reuse` calls: the
+    particles move a fraction of a spacing per step, so the hierarchy of a step's matrix stays a good
+    preconditioner of the next ones once its finest level is the new matrix (the dam break at 3200 particles:
+    BiCGSTAB iterations 6.29 per step rebuilt every step, 6.37 rebuilt every 20th; PPE time -40 %). It is rebuilt
+    sooner when the matrix changes size (particles removed) or a solve needs more than REBUILD_AFTER iterations
+    beyond what the fresh one needed. The hierarchy's source matrix and counts are part of the fluid's state
+    (reuse_state / set_reuse_state), so that a run resumed from a checkpoint makes the same hierarchies.
     The residual reported is recomputed from the returned p, not taken from the Krylov recursion.
     """
     METHODS = ("direct", "ilu_bicgstab", "ilu_gmres", "amg")
+    REBUILD_AFTER = 2   # iterations beyond the fresh hierarchy's that make the next call rebuild it
 
     def __init__(self, method="amg", rtol=1e-8, max_iterations=1000, check=True, ilu_drop_tol=1e-4,
-                 ilu_fill_factor=10.0, gmres_restart=50, amg_kind="ruge_stuben"):
+                 ilu_fill_factor=10.0, gmres_restart=50, amg_kind="ruge_stuben", amg_reuse=1):
         if method not in self.METHODS:
             raise ValueError(f"unknown PPE solver {method!r}; choose one of {', '.join(self.METHODS)}")
         if not 0.0 < rtol < 1.0:
             raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
         if amg_kind not in ("ruge_stuben", "sa"):
             raise ValueError(f"amg_kind must be 'ruge_stuben' or 'sa', got {amg_kind!r}")
+        if not isinstance(amg_reuse, int) or amg_reuse < 1:
+            raise ValueError(f"amg_reuse must be an integer >= 1, got {amg_reuse!r}")
+        self.amg_reuse = amg_reuse
+        self._hierarchy = None   # the AMG solver kept across calls, built from _source
+        self._source = None      # (data, indices, indptr, shape) of the matrix it was built from
+        self._uses = 0           # calls it has served
+        self._fresh = 0          # iterations of its first call
+        self._stale = False      # the last call needed too many iterations: rebuild at the next
         self.method = method
         self.rtol = float(rtol)
         self.max_iterations = int(max_iterations)
@@ -219,17 +234,67 @@ class PressureSolver:
         p += lu.solve(b - A @ p)
         return p, 1, t1 - t0, time.perf_counter() - t1
 
+    def _build_hierarchy(self, A):
+        import pyamg
+        if self.amg_kind == "sa":
+            ml = pyamg.smoothed_aggregation_solver(A, symmetry="nonsymmetric", max_coarse=500, coarse_solver="splu")
+        else:
+            ml = pyamg.ruge_stuben_solver(A, max_coarse=500, coarse_solver="splu")
+        # splu, not the default pinv: an SVD of the coarsest level costs more than the whole V-cycle
+        return ml
+
+    def _amg(self, A):
+        """The hierarchy for A: the kept one with A as its finest level, or a new one (class docstring)."""
+        if (self._hierarchy is None or self._stale or self._uses >= self.amg_reuse
+                or self._source[3] != A.shape):
+            self._hierarchy = self._build_hierarchy(A)
+            self._source = (A.data.copy(), A.indices.copy(), A.indptr.copy(), A.shape)
+            self._uses, self._fresh, self._stale = 0, 0, False
+        else:
+            self._hierarchy.levels[0].A = A
+        self._uses += 1
+        return self._hierarchy
+
+    def _counted(self, iterations: int) -> None:
+        """After an AMG-preconditioned call: remember what a fresh hierarchy needs, mark a worn one stale."""
+        if self._uses == 1:
+            self._fresh = iterations
+        elif iterations > self._fresh + self.REBUILD_AFTER:
+            self._stale = True
+
+    def reuse_state(self):
+        """What the kept hierarchy was built from and how far it has served (None: none kept)."""
+        if self._hierarchy is None:
+            return None
+        data, indices, indptr, shape = self._source
+        return {"data": data.copy(), "indices": indices.copy(), "indptr": indptr.copy(), "shape": list(shape),
+                "uses": self._uses, "fresh": self._fresh, "stale": self._stale}
+
+    def set_reuse_state(self, state) -> None:
+        """Rebuild the hierarchy a reuse_state() describes (the same hierarchy: its setup is deterministic)."""
+        if state is None:
+            self._hierarchy = self._source = None
+            self._uses = self._fresh = 0
+            self._stale = False
+            return
+        try:
+            shape = tuple(int(v) for v in state["shape"])
+            indices, indptr = np.asarray(state["indices"]), np.asarray(state["indptr"])
+            if indices.dtype.kind not in "iu" or indptr.dtype.kind not in "iu":
+                raise ValueError("indices and indptr must be integers")
+            A = sp.csr_matrix((np.asarray(state["data"], dtype=np.float64), indices, indptr), shape=shape)
+            A.check_format(full_check=True)
+            uses, fresh, stale = int(state["uses"]), int(state["fresh"]), bool(state["stale"])
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"PPE state: not a matrix the pressure solver kept ({e})") from None
+        self._hierarchy = self._build_hierarchy(A)
+        self._source = (A.data.copy(), A.indices.copy(), A.indptr.copy(), A.shape)
+        self._uses, self._fresh, self._stale = uses, fresh, stale
+
     def _preconditioner(self, A):
         n = A.shape[0]
         if self.method == "amg":
-            import pyamg
-            if self.amg_kind == "sa":
-                ml = pyamg.smoothed_aggregation_solver(A, symmetry="nonsymmetric", max_coarse=500,
-                                                      coarse_solver="splu")
-            else:
-                ml = pyamg.ruge_stuben_solver(A, max_coarse=500, coarse_solver="splu")
-            # splu, not the default pinv: an SVD of the coarsest level costs more than the whole V-cycle
-            return ml.aspreconditioner(cycle="V")
+            return self._amg(A).aspreconditioner(cycle="V")
         try:
             ilu = spla.spilu(A.tocsc(), drop_tol=self.ilu_drop_tol, fill_factor=self.ilu_fill_factor)
         except RuntimeError as e:
@@ -263,4 +328,6 @@ class PressureSolver:
             if not math.isfinite(res) or res <= self.rtol:
                 break
             inner *= 0.2
+        if self.method == "amg":
+            self._counted(count[0])
         return x, count[0], t1 - t0, time.perf_counter() - t1

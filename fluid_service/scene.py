@@ -204,6 +204,7 @@ def build_solver(case: Case, source: str) -> FluidSolver:
     shifting, turbulence = build_parts(case)
     solver = FluidSolver(x, np.zeros_like(x), np.full(len(x), dx * dx), walls,
                          build_model(case, speed_scale(case, x, walls)),
-                         PressureSolver(ps.method, rtol=ps.rtol, max_iterations=ps.max_iterations),
+                         PressureSolver(ps.method, rtol=ps.rtol, max_iterations=ps.max_iterations,
+                                        amg_reuse=ps.amg_reuse),
                          shifting=shifting, turbulence=turbulence)
     return solver

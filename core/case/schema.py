@@ -181,6 +181,9 @@ class PressureSolverSettings(Strict):
     method: Literal["direct", "ilu_bicgstab", "ilu_gmres", "amg"] = "amg"
     rtol: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-8
     max_iterations: Annotated[int, Field(ge=1)] = 1000
+    # steps one AMG hierarchy serves as the preconditioner (rebuilt sooner when a solve needs 2 iterations more
+    # than the fresh one did); 1: a new hierarchy every step
+    amg_reuse: Annotated[int, Field(ge=1, le=1000)] = 20
 
 
 class Domain(Box):
@@ -238,11 +241,13 @@ class CouplingAcceleration(Strict):
     IQN-ILS quasi-Newton. omega: the (initial) relaxation factor."""
     kind: Literal["constant", "aitken", "iqn_ils"] = "iqn_ils"
     omega: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
-    reuse_windows: Annotated[int, Field(ge=0, le=100)] = 0
+    # IQN-ILS columns of the last reuse_windows windows start each window with a model; with the velocities
+    # scaled, 10 took the coarse gate from 3.41 to 2.25 iterations per window (benchmarks/implicit_coupling.py)
+    reuse_windows: Annotated[int, Field(ge=0, le=100)] = 10
     # how the interface velocities enter the accelerated vector beside the positions: as they are ("none", m/s
     # beside m: the velocities' thousand-times larger numbers decide IQN-ILS's least squares) or times the window's
     # length ("window": both halves lengths of like size)
-    scaling: Literal["none", "window"] = "none"
+    scaling: Literal["none", "window"] = "window"
 
 
 class Coupling(Strict):

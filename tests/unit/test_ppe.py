@@ -168,3 +168,68 @@ def test_right_hand_side_of_the_wrong_length_is_refused():
     A, b = nonsymmetric_problem()
     with pytest.raises(ValueError, match="right-hand side"):
         PressureSolver().solve(A, b[:-1])
+
+
+def _drifting(steps, n_side=30, seed=3):
+    """A PPE matrix per step of a lattice whose particles drift a little each step (as between fluid steps)."""
+    rng = np.random.default_rng(seed)
+    dx = 1.0 / n_side
+    h = 1.2 * dx
+    pos = lattice_block((0.0, 0.0), (1.0, 1.0), dx)
+    vol = np.full(len(pos), dx * dx)
+    alpha = np.clip((1.0 - pos[:, 1]) / (3 * dx) - 0.5, 0.0, 1.0)
+    b = alpha * (1.0 + rng.standard_normal(len(pos)))
+    out = []
+    for _ in range(steps):
+        pos = pos + 0.02 * dx * rng.uniform(-1, 1, pos.shape)
+        out.append((one_set(pos, vol, h, alpha), b))
+    return out
+
+
+def test_a_kept_amg_hierarchy_serves_amg_reuse_solves_then_is_rebuilt():
+    solver = PressureSolver("amg", amg_reuse=3)
+    uses = []
+    for A, b in _drifting(7):
+        _, info = solver.solve(A, b)
+        assert info["residual"] <= 1e-8
+        uses.append(solver.reuse_state()["uses"])
+    assert uses == [1, 2, 3, 1, 2, 3, 1]
+
+
+def test_a_kept_hierarchy_needs_about_the_iterations_of_a_fresh_one():
+    fresh, kept = PressureSolver("amg"), PressureSolver("amg", amg_reuse=20)
+    n_fresh = [fresh.solve(A, b)[1]["iterations"] for A, b in _drifting(10)]
+    n_kept = [kept.solve(A, b)[1]["iterations"] for A, b in _drifting(10)]
+    assert sum(n_kept) <= sum(n_fresh) + 10, (n_fresh, n_kept)
+
+
+def test_a_matrix_of_another_size_gets_a_new_hierarchy():
+    solver = PressureSolver("amg", amg_reuse=10)
+    (A, b), = _drifting(1)
+    solver.solve(A, b)
+    (A2, b2), = _drifting(1, n_side=25)
+    solver.solve(A2, b2)
+    assert solver.reuse_state()["uses"] == 1 and solver.reuse_state()["shape"] == list(A2.shape)
+
+
+def test_a_solver_given_the_kept_state_solves_to_the_same_bits():
+    """A run resumed from a checkpoint rebuilds the kept hierarchy from its matrix: the same solutions follow."""
+    problems = _drifting(6)
+    first = PressureSolver("amg", amg_reuse=4)
+    for A, b in problems[:2]:
+        first.solve(A, b)
+    resumed = PressureSolver("amg", amg_reuse=4)
+    resumed.set_reuse_state(first.reuse_state())
+    for A, b in problems[2:]:
+        p1, _ = first.solve(A, b)
+        p2, _ = resumed.solve(A, b)
+        assert np.array_equal(p1, p2)
+
+
+@pytest.mark.parametrize("bad", [{"shape": [3, 3]}, {"data": [1.0], "indices": [0.5], "indptr": [0, 1],
+                                                     "shape": [1, 1], "uses": 1, "fresh": 1, "stale": False},
+                                 {"data": [1.0], "indices": [5], "indptr": [0, 1], "shape": [1, 1], "uses": 1,
+                                  "fresh": 1, "stale": False}])
+def test_a_kept_state_that_is_no_matrix_is_refused(bad):
+    with pytest.raises(ValueError, match="PPE state"):
+        PressureSolver("amg").set_reuse_state(bad)
