@@ -13,15 +13,21 @@ PLATE_RUN = ("numerics.dx=0.005", "case.end_time=0.05")
 BLOWS_UP = ("numerics.dx=0.005", "case.end_time=0.2", "solid.initial_velocity.vf=1.0")
 
 
-def _run(out, transport, settings):
-    result = sphfsi("run", PLATE, "--out", out, "--quiet", "--transport", transport, *sets(*settings), timeout=600)
-    return result, (out / "probes.csv").read_bytes(), json.loads((out / "run.json").read_text())
+def _both(base, settings) -> dict:
+    """transport -> (result, probes.csv bytes, run.json) of the plate run with `settings` in process and over
+    ZeroMQ."""
+    runs = {}
+    for transport in ("inprocess", "zmq"):
+        out = base / transport
+        result = sphfsi("run", PLATE, "--out", out, "--quiet", "--transport", transport, *sets(*settings),
+                        timeout=600)
+        runs[transport] = result, (out / "probes.csv").read_bytes(), json.loads((out / "run.json").read_text())
+    return runs
 
 
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
-    base = tmp_path_factory.mktemp("sampled")
-    return {tr: _run(base / tr, tr, PLATE_RUN) for tr in ("inprocess", "zmq")}
+    return _both(tmp_path_factory.mktemp("sampled"), PLATE_RUN)
 
 
 def test_probe_rows_over_zeromq_are_the_in_process_ones(finished):
@@ -44,8 +50,7 @@ def test_probe_rows_cost_a_thirty_second_of_a_round_trip(finished):
 
 @pytest.fixture(scope="module")
 def blown_up(tmp_path_factory):
-    base = tmp_path_factory.mktemp("blown")
-    return {tr: _run(base / tr, tr, BLOWS_UP) for tr in ("inprocess", "zmq")}
+    return _both(tmp_path_factory.mktemp("blown"), BLOWS_UP)
 
 
 def test_a_failure_inside_a_batch_keeps_the_rows_before_it(blown_up):
