@@ -9,7 +9,7 @@ T=runs/tradeoff
 G="cases/elastic_gate.toml --set numerics.dx=0.0025 --set case.end_time=0.2"   # the coarse gate, to its peak
 B="cases/elastic_baffle.toml --set case.end_time=0.3"                         # the baffle, to its first peak
 B2="$B --set numerics.dx=0.0073"
-ACCEL="--points 'coupling.acceleration.kind=\"constant\"' --points 'coupling.acceleration.kind=\"aitken\"' --points 'coupling.acceleration.kind=\"iqn_ils\"' --points 'coupling.acceleration.kind=\"iqn_ils\";coupling.acceleration.reuse_windows=5'"
+ACCEL="--points 'coupling.acceleration.kind=\"constant\"' --points 'coupling.acceleration.kind=\"aitken\"' --points 'coupling.acceleration.kind=\"iqn_ils\";coupling.acceleration.reuse_windows=0;coupling.acceleration.scaling=\"none\"' --points 'coupling.acceleration.kind=\"iqn_ils\";coupling.acceleration.reuse_windows=5;coupling.acceleration.scaling=\"none\"' --points 'coupling.acceleration.kind=\"iqn_ils\"'"
 PARTS="--vary 'fluid.shifting=\"none\",\"standard\",\"free_surface\"' --vary fluid.kernel_correction=true,false"
 EXTREME="cases/elastic_gate.toml --set numerics.dx=0.0025 --set case.end_time=0.01"
 KINDS="'coupling.acceleration.kind=\"constant\",\"aitken\",\"iqn_ils\"'"
