@@ -109,3 +109,27 @@ def test_a_state_of_another_form_is_named_where_it_differs():
                        ({k: v for k, v in reference.items() if k != "t"}, "state: expected the keys")]:
         with pytest.raises(ValueError, match=where):
             same_form(reference, bad, "state", free=("last",))
+
+
+def test_a_fluid_state_carries_its_kept_amg_matrix_and_refuses_one_of_another_size():
+    from sphfsi.core.case import load_case
+    from sphfsi.fluid_service.participant import FluidParticipant
+    from support.paths import DAM
+    case, _ = load_case(DAM, ["numerics.dx=0.0146", "case.end_time=0.05"])
+
+    def fluid():
+        p = FluidParticipant(case, str(DAM))
+        p.initialise()
+        return p
+    first = fluid()
+    first.advance(0.01)
+    state = first.get_state()
+    rows = len(first.solver.x) + sum(len(b) for b in first.solver.boundaries)
+    assert state["ppe"]["shape"] == [rows, rows] and state["ppe"]["uses"] >= 1
+    resumed = fluid()
+    resumed.set_state(state)
+    first.advance(0.03)
+    resumed.advance(0.03)
+    assert np.array_equal(first.solver.x, resumed.solver.x) and np.array_equal(first.solver.p, resumed.solver.p)
+    with pytest.raises(ValueError, match=r"PPE state: a matrix of shape \[5, 5\]"):
+        fluid().set_state({**state, "ppe": {**state["ppe"], "shape": [5, 5]}})
