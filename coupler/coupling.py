@@ -103,7 +103,7 @@ class Uncoupled(_Sampling):
                 times = times[:len(results)]   # the others need not go past it
                 break
         for k, t in enumerate(times[:min(len(r) for r in done)]):
-            reached(t, sum(sum(r[k][0].values()) for r in done), [v for r in done for v in r[k][1]])
+            reached(t, sum(sum(r[k][0].values()) for r in done), [v for r in done for v in r[k][1]] + self.probe_values())
         if failure is not None:
             raise failure
 
@@ -265,7 +265,7 @@ class Implicit(_Coupled):
         self.predictor = predictor    # "acceleration": the first guess to second order
         self._x0 = None
         self._u_last = None
-        self._u_before = None         # the window before the last one's late velocity, and its mid-time
+        self._u_before = None         # the late velocity of the window before the last one
         self._dt_last = None          # the last window's length
 
     def window(self, t_next: float) -> int:

@@ -390,7 +390,8 @@ class RemoteParticipant:
         reply = self._request(op, [items], timeout, label=op, record=False)
         stats = self._channel.stats
         results = reply.result if reply.ok else reply.error.get("done", [])
-        count = len(items) if reply.ok else min(int(reply.error.get("index", 0)), len(items))
+        index = reply.error.get("index") if not reply.ok else None
+        count = len(items) if reply.ok else (min(index, len(items)) if isinstance(index, int) else -1)
         if not (isinstance(results, list) and len(results) == count
                 and all(isinstance(r, list) and len(r) == 2 and isinstance(r[1], (int, float)) for r in results)):
             if not reply.ok:   # an error without (well-formed) results of the items before it: none counted

@@ -201,13 +201,9 @@ class FluidParticipant:
                              "or both None")
         if v is not None:
             v = points(v, "set_state: fluid state: kinematics_v", self.interface_size()).copy()
-        try:
-            if ppe_state is not None:   # the kept matrix is one row per fluid and boundary particle, no more
-                rows = len(solver["x"]) + sum(len(b) for b in self.solver.boundaries)
-                shape = ppe_state.get("shape") if isinstance(ppe_state, dict) else None
-                if not (isinstance(shape, list) and shape == [rows, rows]):
-                    raise ValueError(f"PPE state: a matrix of shape {shape!r}, this fluid's is [{rows}, {rows}]")
-            self.solver.ppe.set_reuse_state(ppe_state)
+        try:   # the kept matrix has one row per fluid and boundary particle, no more
+            self.solver.ppe.set_reuse_state(ppe_state, rows=len(solver["x"]) + sum(len(b) for b in
+                                                                                    self.solver.boundaries))
         except ValueError as e:
             raise ValueError(f"set_state: fluid state: {e}") from None
         self.solver.restore_state(solver)

@@ -270,8 +270,9 @@ class PressureSolver:
         return {"data": data.copy(), "indices": indices.copy(), "indptr": indptr.copy(), "shape": list(shape),
                 "uses": self._uses, "fresh": self._fresh, "stale": self._stale}
 
-    def set_reuse_state(self, state) -> None:
-        """Rebuild the hierarchy a reuse_state() describes (the same hierarchy: its setup is deterministic)."""
+    def set_reuse_state(self, state, rows: int | None = None) -> None:
+        """Rebuild the hierarchy a reuse_state() describes (the same hierarchy: its setup is deterministic);
+        `rows`: the matrix size the caller's system has (a kept matrix of another size is refused)."""
         if state is None:
             self._hierarchy = self._source = None
             self._uses = self._fresh = 0
@@ -279,6 +280,11 @@ class PressureSolver:
             return
         try:
             shape = tuple(int(v) for v in state["shape"])
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"PPE state: not a matrix the pressure solver kept (shape: {e})") from None
+        if rows is not None and shape != (rows, rows):   # before anything of that size is built
+            raise ValueError(f"PPE state: a matrix of shape {list(shape)}, this system's is [{rows}, {rows}]")
+        try:
             indices, indptr = np.asarray(state["indices"]), np.asarray(state["indptr"])
             if indices.dtype.kind not in "iu" or indptr.dtype.kind not in "iu":
                 raise ValueError("indices and indptr must be integers")

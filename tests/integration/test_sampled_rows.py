@@ -30,10 +30,16 @@ def finished(tmp_path_factory):
     return _both(tmp_path_factory.mktemp("sampled"), PLATE_RUN)
 
 
-def test_probe_rows_over_zeromq_are_the_in_process_ones(finished):
-    (local, local_rows, _), (remote, remote_rows, _) = finished["inprocess"], finished["zmq"]
-    assert local.returncode == 0 and remote.returncode == 0, remote.stderr
+def _same_rows(runs, exit_status):
+    """Both runs ended with `exit_status` and wrote the same probes.csv, byte for byte: (rows, ZeroMQ run.json)."""
+    (local, local_rows, _), (remote, remote_rows, run) = runs["inprocess"], runs["zmq"]
+    assert local.returncode == exit_status and remote.returncode == exit_status, remote.stderr
     assert remote_rows == local_rows
+    return local_rows, run
+
+
+def test_probe_rows_over_zeromq_are_the_in_process_ones(finished):
+    _same_rows(finished, 0)
 
 
 def test_probe_rows_cost_a_thirty_second_of_a_round_trip(finished):
@@ -54,8 +60,6 @@ def blown_up(tmp_path_factory):
 
 
 def test_a_failure_inside_a_batch_keeps_the_rows_before_it(blown_up):
-    (local, local_rows, _), (remote, remote_rows, run) = blown_up["inprocess"], blown_up["zmq"]
-    assert local.returncode == 3 and remote.returncode == 3, remote.stderr
+    rows, run = _same_rows(blown_up, 3)
     assert run["status"] == "failed" and "solid unstable" in run["message"]
-    assert len(local_rows.splitlines()) > 2 * 32 + 2     # past two whole batches
-    assert remote_rows == local_rows
+    assert len(rows.splitlines()) > 2 * 32 + 2     # past two whole batches
