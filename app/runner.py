@@ -8,6 +8,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.output import RunWriter, StepLog
 from sphfsi.core.protocol.contract import ParticipantFailure
+from sphfsi.core.threads import process_governor
 from sphfsi.coupler.call_costs import TimedParticipant
 from sphfsi.coupler.coupling import make_scheme
 from sphfsi.coupler.divergence import CouplingFailure
@@ -61,6 +62,21 @@ def kernel_threads(participants) -> dict:
             return p.service_info.get("threads")
         return numba.get_num_threads()
     return {p.kind: count(p) for p in participants}
+
+
+def thread_use(participants) -> dict:
+    """kind -> what its kernels computed on (core/threads.py: policy, seconds per thread count, changes); the
+    participants of this process share one record."""
+    def use(p):
+        if isinstance(p, TimedParticipant):
+            p = p.wrapped
+        if isinstance(p, RemoteParticipant):
+            try:
+                return p.thread_use()
+            except RemoteError:   # a report, not worth failing a finished run over
+                return None
+        return process_governor().summary()
+    return {p.kind: use(p) for p in participants}
 
 
 def built_models(participants, infos, scheme) -> dict:
@@ -281,6 +297,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                    "coupling_summary": scheme.summary(), "diagnostics": [p.diagnostics() for p in participants],
                    "checkpoints": checkpoints.summary()}
         summary["transport_costs"] = {p.kind: p.transport_stats() for p in participants}
+        summary["thread_use"] = thread_use(participants)
         writer.update(**summary)
     return summary
 

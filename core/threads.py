@@ -1,15 +1,34 @@
-"""How many threads a numba kernel family runs on: parallel loops pay only above some particle count.
+"""How many threads a numba kernel runs on: parallel loops pay only above some particle count, and only while
+the cores are this run's.
 
-Each `parallel=True` loop is one OpenMP region; starting one costs microseconds, and after it the worker threads
-spin a while before sleeping. For a few hundred particles that costs more than the loop saves, and when two
-services share the cores (ZeroMQ transport) the spinning workers of one slow down the other. A solver picks its
-thread count once from its size (`threads_for`) and runs its kernels inside `kernel_threads(k)`, which sets
+Each `parallel=True` loop is one parallel region; starting one costs microseconds, and after it the worker
+threads spin a while before sleeping. For a few hundred particles that costs more than the loop saves, and when
+two services share the cores (ZeroMQ transport) the spinning workers of one slow down the other. A solver picks
+its thread count once from its size (`threads_for`) and runs its kernels inside `kernel_threads(k)`, which sets
 numba's count for the calling thread only and restores it afterwards (so an in-process fluid on the same thread
 keeps its own).
+
+Beside other processes that compute (a second run, a study, a build), two threads on two cores lose against one:
+a parallel region waits for its slowest thread, and a thread whose core is taken waits for a time slice
+(benchmarks/results/threads.md: up to 1.3 times one thread's time). So unless the user fixed the count
+(--threads, SPHFSI_THREADS or NUMBA_NUM_THREADS), every participant computes inside `process_governor()
+.computing()`, which watches how much of this process's cores other processes use while it computes
+(core/cpu_share.py) and, every DECIDE_AFTER seconds of computing, takes as many threads as cores are left free
+(rounded, at least one, at most numba's pool). The results do not depend on the count (every parallel loop
+writes per particle; tested bitwise), so a run whose count changes on the way computes the same numbers.
 """
+import math
+import os
+import threading
+import time
 from contextlib import contextmanager
 
 import numba
+
+from . import thread_count
+from .cpu_share import CpuShareWatch
+
+DECIDE_AFTER = 0.5   # [s] of computing between two decisions: some tens of clock ticks, few wrong verdicts
 
 
 def threads_for(n_items: int, items_per_thread: int) -> int:
@@ -20,7 +39,10 @@ def threads_for(n_items: int, items_per_thread: int) -> int:
 
 @contextmanager
 def kernel_threads(k: int):
+    """Run the block's kernels on k threads, or fewer if the calling thread's count is lower (the governor
+    may have lowered it beside competing processes)."""
     previous = numba.get_num_threads()
+    k = min(k, previous)
     if k == previous:
         yield
         return
@@ -29,3 +51,76 @@ def kernel_threads(k: int):
         yield
     finally:
         numba.set_num_threads(previous)
+
+
+def user_fixed_count() -> bool:
+    """True when the user chose the thread count (the command line's --threads sets SPHFSI_THREADS)."""
+    return any(os.environ.get(name, "").strip() for name in (thread_count.ENV, "NUMBA_NUM_THREADS"))
+
+
+class ThreadGovernor:
+    """The calling thread's numba count while participants compute (module docstring). `adaptive` False: the
+    count is left as it is, only the time per count is kept."""
+
+    def __init__(self, ceiling: int, adaptive: bool, watch: CpuShareWatch | None = None, cores: int | None = None):
+        self.ceiling = max(1, int(ceiling))
+        self.watch = watch if watch is not None else CpuShareWatch()
+        self.adaptive = bool(adaptive) and self.ceiling > 1 and self.watch.available
+        self.cores = cores if cores is not None else thread_count.cores()
+        self.current = self.ceiling
+        self.changes = 0
+        self.seconds: dict[int, float] = {}   # threads -> seconds computed on them
+        self._depth = 0
+
+    @contextmanager
+    def computing(self):
+        if self._depth:            # a participant's computation inside another's: measured once, outside
+            yield
+            return
+        self._depth += 1
+        threads = self.current if self.adaptive else numba.get_num_threads()
+        if self.adaptive and numba.get_num_threads() != threads:
+            numba.set_num_threads(threads)
+        start = time.monotonic()
+        if self.adaptive:
+            self.watch.start()
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            self.seconds[threads] = self.seconds.get(threads, 0.0) + time.monotonic() - start
+            if self.adaptive:
+                self.watch.stop()
+                if self.watch.wall >= DECIDE_AFTER:
+                    self._decide()
+
+    def _decide(self) -> None:
+        others = self.watch.others()
+        self.watch.reset()
+        if others is None:
+            return
+        free = self.cores - others
+        want = max(1, min(self.ceiling, int(math.floor(free + 0.5))))
+        if want != self.current:
+            self.current = want
+            self.changes += 1
+
+    def summary(self) -> dict:
+        """What the participants of this process computed on: policy, threads -> seconds, changes."""
+        return {"policy": "adaptive" if self.adaptive else "fixed", "ceiling": self.ceiling,
+                "seconds": {str(k): round(v, 3) for k, v in sorted(self.seconds.items())}, "changes": self.changes}
+
+
+_GOVERNORS: dict[int, ThreadGovernor] = {}
+_LOCK = threading.Lock()
+
+
+def process_governor() -> ThreadGovernor:
+    """The governor of the calling thread (numba's count is per thread), made at its first use from numba's
+    count then and whether the user fixed it."""
+    key = threading.get_ident()
+    with _LOCK:
+        governor = _GOVERNORS.get(key)
+        if governor is None:
+            governor = _GOVERNORS[key] = ThreadGovernor(numba.get_num_threads(), not user_fixed_count())
+        return governor

@@ -432,6 +432,13 @@ class RemoteParticipant:
 
     # ------------------------------------------------------------------------------- participant operations
     # (the others are made from the contract below the class)
+    def thread_use(self) -> dict | None:
+        """What the service's kernels computed on so far (policy, seconds per thread count, changes: its
+        handshake's `thread_use`), None from a service that does not say."""
+        reply = self._request("handshake", (), "default", record=False)
+        info = reply.result if reply.ok else None
+        return info.get("thread_use") if isinstance(info, dict) else None
+
     def initialise(self) -> dict:
         """Send the case; the service builds its participant from it and initialises it."""
         return self._call("initialise", self.raw_case, self.source, timeout="long")

@@ -5,6 +5,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
 from sphfsi.core.kernel import SUPPORT, w
+from sphfsi.core.threads import process_governor
 
 from .free_surface import FREE_SURFACE, SPLASH
 from .ppe import PPEError
@@ -138,7 +139,8 @@ class FluidParticipant:
     def advance(self, t: float) -> dict:
         check_forward(t, self.solver.t, "fluid")
         try:
-            steps = self.solver.advance_to(t, hold=self._hold)
+            with process_governor().computing():
+                steps = self.solver.advance_to(t, hold=self._hold)
         except (FluidInstability, PPEError) as e:
             raise ParticipantFailure(f"fluid: {e}", self.solver.t) from e
         except ValueError as e:   # raised deep in a step whose particles have exploded (e.g. the neighbour search)

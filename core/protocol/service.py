@@ -92,6 +92,13 @@ def _kernel_threads() -> int | None:
     return None if numba is None else int(numba.get_num_threads())
 
 
+def _thread_use() -> dict | None:
+    """What the participant's kernels computed on so far (core/threads.py's governor of this, the main,
+    thread), None before the participant loaded it."""
+    threads = sys.modules.get("sphfsi.core.threads")
+    return None if threads is None else threads.process_governor().summary()
+
+
 class _BatchItemFailed(Exception):
     def __init__(self, op: str, index: int, cause: Exception, done: list):
         super().__init__(str(cause))
@@ -166,7 +173,8 @@ class Service:
     def handshake_info(self) -> dict:
         return {"protocol": wire.PROTOCOL_VERSION, "kind": self.kind, "capabilities": list(self.capabilities),
                 "service_operations": list(wire.CONTROL_OPERATIONS), "pid": os.getpid(),
-                "initialised": self.participant is not None, "threads": _kernel_threads()}
+                "initialised": self.participant is not None, "threads": _kernel_threads(),
+                "thread_use": _thread_use()}
 
     def dispatch(self, op: str, args: list):
         if op in ("handshake", "shutdown") and args:

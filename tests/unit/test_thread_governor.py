@@ -1,0 +1,133 @@
+"""The thread governor (core/threads.py): fewer threads while other processes use the cores, all of them again
+when they stop, nothing changed when the user fixed the count; and the watch it decides by (core/cpu_share.py)
+sees a competing process."""
+import subprocess
+import sys
+import time
+
+import numba
+import pytest
+
+from sphfsi.core import cpu_share, threads
+from sphfsi.core.threads import ThreadGovernor, kernel_threads
+
+
+class FakeWatch:
+    """Other processes' CPU as the test says, each span as long as the test says."""
+
+    available = True
+
+    def __init__(self, others, span):
+        self.value, self.span = others, span
+        self.reset()
+
+    def reset(self):
+        self.wall = 0.0
+
+    def start(self):
+        pass
+
+    def stop(self):
+        self.wall += self.span
+
+    def others(self):
+        return self.value if self.wall else None
+
+
+@pytest.fixture
+def restore_numba_threads():
+    before = numba.get_num_threads()
+    yield
+    numba.set_num_threads(before)
+
+
+def _compute(governor, times=1):
+    seen = []
+    for _ in range(times):
+        with governor.computing():
+            seen.append(numba.get_num_threads())
+    return seen
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs a pool of two threads")
+def test_a_competitor_takes_one_thread_away_and_leaving_gives_it_back(restore_numba_threads):
+    watch = FakeWatch(others=1.0, span=threads.DECIDE_AFTER / 2)
+    governor = ThreadGovernor(ceiling=2, adaptive=True, watch=watch, cores=2)
+    assert _compute(governor, 2) == [2, 2]            # the verdict needs DECIDE_AFTER seconds of computing
+    assert _compute(governor, 2) == [1, 1]
+    watch.value = 0.1
+    assert _compute(governor, 2) == [1, 1]
+    assert _compute(governor, 1) == [2]
+    assert governor.changes == 2
+    assert governor.summary()["policy"] == "adaptive" and set(governor.summary()["seconds"]) == {"1", "2"}
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs a pool of two threads")
+def test_half_a_core_taken_keeps_both_threads_and_one_and_a_half_leaves_one(restore_numba_threads):
+    for others, expected in ((0.4, 2), (0.6, 1), (1.6, 1)):
+        governor = ThreadGovernor(ceiling=2, adaptive=True, watch=FakeWatch(others, threads.DECIDE_AFTER), cores=2)
+        _compute(governor)
+        assert governor.current == expected, others
+
+
+def test_a_count_the_user_fixed_is_left_alone(restore_numba_threads):
+    numba.set_num_threads(1)
+    governor = ThreadGovernor(ceiling=numba.config.NUMBA_NUM_THREADS, adaptive=False,
+                              watch=FakeWatch(0.0, threads.DECIDE_AFTER), cores=2)
+    assert _compute(governor, 3) == [1, 1, 1]
+    assert governor.summary()["policy"] == "fixed" and governor.changes == 0
+
+
+def test_the_users_settings_make_the_count_fixed(monkeypatch):
+    monkeypatch.delenv("SPHFSI_THREADS", raising=False)
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    assert not threads.user_fixed_count()
+    monkeypatch.setenv("SPHFSI_THREADS", "1")
+    assert threads.user_fixed_count()
+
+
+def test_a_computation_inside_another_is_counted_once(restore_numba_threads):
+    governor = ThreadGovernor(ceiling=2, adaptive=True, watch=FakeWatch(0.0, 0.1), cores=2)
+    with governor.computing():
+        with governor.computing():
+            pass
+    assert governor.watch.wall == pytest.approx(0.1)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs a pool of two threads")
+def test_a_kernel_family_never_runs_on_more_threads_than_the_governor_left(restore_numba_threads):
+    numba.set_num_threads(1)
+    with kernel_threads(2):
+        assert numba.get_num_threads() == 1
+    assert numba.get_num_threads() == 1
+
+
+def test_the_stat_file_is_read_for_the_cores_asked_for(tmp_path):
+    stat = tmp_path / "stat"
+    # user nice system idle iowait irq softirq steal: busy = user + nice + system + irq + softirq
+    stat.write_text("cpu  30 0 0 100 0 0 0 0\ncpu0 10 1 2 50 7 3 4 99\ncpu1 20 0 0 50 0 0 0 0\nintr 5\n")
+    tick = cpu_share._tick()
+    assert cpu_share.cores_busy_seconds({0}, str(stat)) == pytest.approx(20 / tick)
+    assert cpu_share.cores_busy_seconds(None, str(stat)) == pytest.approx(40 / tick)
+    assert cpu_share.cores_busy_seconds(None, str(tmp_path / "absent")) is None
+
+
+def _others_while_waiting(seconds=1.0):
+    watch = cpu_share.CpuShareWatch()
+    watch.start()
+    time.sleep(seconds)
+    watch.stop()
+    return watch.others()
+
+
+@pytest.mark.skipif(not cpu_share.CpuShareWatch().available, reason="needs /proc/stat")
+def test_the_watch_sees_a_competing_process():
+    baseline = _others_while_waiting()     # what the machine's other processes use anyway
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.3)
+        loaded = _others_while_waiting()
+    finally:
+        busy.kill()
+        busy.wait()
+    assert loaded - baseline > 0.6, (baseline, loaded)
