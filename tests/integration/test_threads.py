@@ -71,3 +71,23 @@ def test_beside_a_busy_process_the_run_computes_on_fewer_threads_with_the_same_n
         pytest.skip("a pool of one thread has nothing to give up")
     assert use["changes"] >= 1 and any(int(k) < use["ceiling"] and v > 0 for k, v in use["seconds"].items()), use
     assert (tmp_path / "a" / "probes.csv").read_bytes() == (tmp_path / "b" / "probes.csv").read_bytes()
+
+
+@pytest.mark.parametrize("case", ["dam_break", "elastic_gate"])
+def test_the_numbers_do_not_depend_on_the_thread_count(tmp_path, case):
+    """What lets the governor change the count during a run: every parallel loop writes per particle."""
+    from support.paths import ROOT
+    if numba_pool() < 2:
+        pytest.skip("needs a pool of two threads")
+    short = {"dam_break": ("numerics.dx=0.0073", "case.end_time=0.02"),
+             "elastic_gate": ("numerics.dx=0.005", "case.end_time=0.004")}[case]
+    for n in (1, 2):
+        result = sphfsi("run", ROOT / "cases" / f"{case}.toml", "--out", tmp_path / str(n), "--quiet", "--transport",
+                        "inprocess", "--threads", str(n), *sets(*short))
+        assert result.returncode == 0, result.stderr
+    assert (tmp_path / "1" / "probes.csv").read_bytes() == (tmp_path / "2" / "probes.csv").read_bytes()
+
+
+def numba_pool() -> int:
+    from sphfsi.core import thread_count
+    return thread_count.cores()
