@@ -146,6 +146,15 @@ def check_anchored(A):
                        f"only up to a constant (first such row: {int(np.nonzero(free)[0][0])})")
 
 
+# One Gauss-Seidel sweep forward before the coarse-grid correction and one backward after it (the V-cycle stays
+# symmetric), instead of pyamg's default of a symmetric (forward + backward) sweep on each side: half the
+# smoothing per cycle for at most one iteration more. The dam break's PPE to 5e-9 (one run, same matrices):
+# 4 418 rows 7 -> 6 BiCGSTAB iterations, 20.5 -> 13.4 ms; 15 000 rows 8 -> 7, 77.8 -> 50.9 ms. Jacobi (11 and 14
+# iterations), PMIS coarsening (9, 12) and a strength threshold of 0.5 (6 iterations, more levels) were slower.
+RS_PRESMOOTHER = ("gauss_seidel", {"sweep": "forward"})
+RS_POSTSMOOTHER = ("gauss_seidel", {"sweep": "backward"})
+
+
 class PressureSolver:
     """Solve A p = b to a relative residual ||A p - b|| / ||b|| <= rtol.
 
@@ -239,7 +248,8 @@ class PressureSolver:
         if self.amg_kind == "sa":
             ml = pyamg.smoothed_aggregation_solver(A, symmetry="nonsymmetric", max_coarse=500, coarse_solver="splu")
         else:
-            ml = pyamg.ruge_stuben_solver(A, max_coarse=500, coarse_solver="splu")
+            ml = pyamg.ruge_stuben_solver(A, max_coarse=500, coarse_solver="splu", presmoother=RS_PRESMOOTHER,
+                                          postsmoother=RS_POSTSMOOTHER)
         # splu, not the default pinv: an SVD of the coarsest level costs more than the whole V-cycle
         return ml
 
