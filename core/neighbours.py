@@ -107,6 +107,39 @@ def neighbour_lists(query: np.ndarray, radius: float, source: np.ndarray | None 
     return _search(query, src, radius, x0, y0, nx, ny, cell_start, order, same)
 
 
+@nb.njit(cache=True, nogil=True)
+def _transpose(offsets, nbrs, n_targets, order):
+    counts = np.zeros(n_targets + 1, dtype=np.int64)
+    for k in range(nbrs.shape[0]):
+        counts[nbrs[k] + 1] += 1
+    for b in range(n_targets):
+        counts[b + 1] += counts[b]
+    fill = counts[:-1].copy()
+    out = np.empty(nbrs.shape[0], dtype=np.int64)
+    for s in range(order.shape[0]):   # the queries in the order a search would visit them as sources
+        a = order[s]
+        for k in range(offsets[a], offsets[a + 1]):
+            b = nbrs[k]
+            out[fill[b]] = a
+            fill[b] += 1
+    return counts, out
+
+
+def reversed_lists(offsets: np.ndarray, nbrs: np.ndarray, query: np.ndarray, radius: float, n_source: int):
+    """The lists of neighbour_lists(source, radius, query) from those of neighbour_lists(query, radius, source)
+    without a second search: the same pairs (the distance test is symmetric to the bit), in the same order
+    (by the query particles' cell in a grid built on them, then by index, as a search over them visits them)."""
+    query = np.ascontiguousarray(query, dtype=np.float64)
+    if query.shape[0] == 0 or n_source == 0:
+        return np.zeros(n_source + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    x0, y0 = query.min(axis=0) - 1e-9 * radius
+    x1, y1 = query.max(axis=0)
+    nx = int((x1 - x0) / radius) + 1
+    ny = int((y1 - y0) / radius) + 1
+    _, order = _bin_sources(query, radius, x0, y0, nx, ny)
+    return _transpose(offsets, nbrs, n_source, order)
+
+
 def pair_index(offsets: np.ndarray) -> np.ndarray:
     """The first particle of every pair of a CSR list (expands offsets)."""
     return np.repeat(np.arange(offsets.shape[0] - 1, dtype=np.int64), np.diff(offsets))

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from sphfsi.core.kernel import SUPPORT
-from sphfsi.core.neighbours import neighbour_lists
+from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 
 from . import operators as op
 from .boundary import BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, shepard_average, shepard_weights
@@ -61,7 +61,8 @@ class FluidModel:
 def _fluid_stencils(x, boundaries, radius):
     ff = neighbour_lists(x, radius)
     fb = [neighbour_lists(x, radius, b.x) for b in boundaries]
-    bf = [neighbour_lists(b.x, radius, x) for b in boundaries]
+    # each boundary's lists of fluid neighbours are the fluid's of boundary neighbours read backwards
+    bf = [reversed_lists(*lists, x, radius, len(b.x)) for b, lists in zip(boundaries, fb)]
     return ff, fb, bf
 
 

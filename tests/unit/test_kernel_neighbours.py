@@ -101,3 +101,25 @@ def test_correction_falls_back_to_identity_where_singular():
     L, ok = correction_matrices(pos, pos, vol, offsets, nbrs, gab)
     assert not ok.any()
     assert np.array_equal(L, np.broadcast_to(np.eye(2), L.shape))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reversed_lists_are_the_search_the_other_way_to_the_bit(seed):
+    from sphfsi.core.neighbours import neighbour_lists, reversed_lists
+    rng = np.random.default_rng(seed)
+    radius = 0.05
+    fluid = rng.uniform(0.0, 1.0, (700, 2))
+    wall = np.concatenate([rng.uniform(-0.2, 1.2, (150, 2)),      # some beyond the fluid's grid
+                           fluid[:20] + 1e-3])                     # some on top of fluid particles
+    forward = neighbour_lists(fluid, radius, wall)
+    offsets, nbrs = reversed_lists(*forward, fluid, radius, len(wall))
+    expected_offsets, expected_nbrs = neighbour_lists(wall, radius, fluid)
+    assert np.array_equal(offsets, expected_offsets) and np.array_equal(nbrs, expected_nbrs)
+
+
+def test_reversed_lists_of_an_empty_set():
+    from sphfsi.core.neighbours import neighbour_lists, reversed_lists
+    fluid = np.zeros((0, 2))
+    wall = np.array([[0.0, 0.0], [1.0, 1.0]])
+    offsets, nbrs = reversed_lists(*neighbour_lists(fluid, 0.1, wall), fluid, 0.1, len(wall))
+    assert offsets.tolist() == [0, 0, 0] and nbrs.size == 0
