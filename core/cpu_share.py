@@ -1,14 +1,16 @@
-"""How much of this process's cores other processes use while it computes (Linux: /proc/stat).
+"""How much of this run's cores processes outside the run use (Linux: /proc).
 
-    watch = CpuShareWatch()
-    watch.start(); ...compute...; watch.stop()
-    watch.others()      # cores' worth of CPU other processes used over the watched spans, None if unknown
+    watch = CpuShareWatch(run_root=None)   # a service passes its coupler's pid
+    watch.sample()      # between two samples:
+    watch.others()      # cores' worth of CPU used by processes that are no part of the run, None if unknown
 
-Only the cores this process may run on count (its affinity: a batch system's cgroup or taskset), and only the
-spans between start() and stop(): a partner process that computes while this one waits for it (a coupled run's
-other service, taking turns) is not a competitor. Busy is user + nice + system + irq + softirq time; steal (a
-hypervisor's other guests) is left out, being no process this machine's user can move. Resolution: the kernel's
-clock tick (10 ms), so a verdict needs spans adding up to some tenths of a second.
+The run is this process and, for a service, its coupler (`run_root`) and the coupler's other children (the other
+services): a partner service computing while this one waits for it takes turns with it, it does not compete.
+Only the cores this process may run on count (its affinity: a batch system's cgroup or taskset). Busy is user +
+nice + system + irq + softirq time of /proc/stat; steal (a hypervisor's other guests) is left out, being no
+process this machine's user can move. Each sample reads /proc/stat and one small file per process of the run
+(some 0.1 ms each on a virtual machine), so a caller samples some times a second, not per call. Resolution: the
+kernel's clock tick (10 ms), so samples some tenths of a second apart.
 """
 import os
 import time
@@ -52,37 +54,82 @@ def cores_busy_seconds(cpus: set[int] | None, path: str = "/proc/stat") -> float
     return ticks / _tick()
 
 
+def process_cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds of process `pid` (all its threads) so far, None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            text = f.read()
+        fields = text.rsplit(")", 1)[1].split()   # after the command name, which may hold spaces
+        return (int(fields[11]) + int(fields[12])) / _tick()   # utime, stime: fields 14 and 15
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def children(pid: int) -> list[int]:
+    """The child processes of `pid`'s threads."""
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return []
+    found = []
+    for task in tasks:
+        try:
+            with open(f"/proc/{pid}/task/{task}/children") as f:
+                found += [int(c) for c in f.read().split()]
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+_RUN_ROOT: int | None = None
+
+
+def set_run_root(pid: int | None) -> None:
+    """A service's coupler: it and its children (the other services) are part of the run, not competitors.
+    Called by the service before its participant computes; watches made after it use it."""
+    global _RUN_ROOT
+    _RUN_ROOT = pid
+
+
 class CpuShareWatch:
-    """Other processes' CPU on this process's cores over the spans between start() and stop()."""
+    """Other processes' CPU on this process's cores between two samples (module docstring). `run_root`:
+    default the one set_run_root() set."""
 
-    def __init__(self, stat_path: str = "/proc/stat"):
+    def __init__(self, run_root: int | None = None, stat_path: str = "/proc/stat"):
         self.stat_path = stat_path
+        self.run_root = run_root if run_root is not None else _RUN_ROOT
         self.cpus = _affinity()
-        self.available = cores_busy_seconds(self.cpus, stat_path) is not None
-        self.reset()
+        self.available = (cores_busy_seconds(self.cpus, stat_path) is not None
+                          and process_cpu_seconds(os.getpid()) is not None)
+        self._last = None        # (monotonic time, busy seconds, {pid: cpu seconds}) of the last sample
+        self._others = None
 
-    def reset(self) -> None:
-        self.wall = 0.0         # [s] watched
-        self.other_cpu = 0.0    # [CPU s] used by other processes in those spans
-        self._mark = None
+    def run_pids(self) -> set[int]:
+        pids = {os.getpid()}
+        if self.run_root is not None:
+            pids.add(self.run_root)
+            pids.update(children(self.run_root))
+        return pids
 
-    def start(self) -> None:
-        if self.available:
-            self._mark = (time.monotonic(), time.process_time(), cores_busy_seconds(self.cpus, self.stat_path))
-
-    def stop(self) -> None:
-        if self._mark is None:
+    def sample(self) -> None:
+        """Take a sample; others() then covers the time since the previous one."""
+        if not self.available:
             return
-        wall0, own0, busy0 = self._mark
-        self._mark = None
-        busy1 = cores_busy_seconds(self.cpus, self.stat_path)
-        if busy0 is None or busy1 is None:
+        now = time.monotonic()
+        busy = cores_busy_seconds(self.cpus, self.stat_path)
+        cpu = {pid: c for pid in self.run_pids() if (c := process_cpu_seconds(pid)) is not None}
+        if busy is None:
             return
-        self.wall += time.monotonic() - wall0
-        # this process's own threads are in the busy count too; the tick resolution can make the difference
-        # slightly negative over a short span
-        self.other_cpu += max(0.0, (busy1 - busy0) - (time.process_time() - own0))
+        if self._last is not None:
+            then, busy0, cpu0 = self._last
+            # a process of the run first seen now started since the last sample: all its time is new
+            run = sum(c - cpu0.get(pid, 0.0) for pid, c in cpu.items())
+            wall = now - then
+            if wall > 0:
+                # the tick resolution can make the difference slightly negative over a short span
+                self._others = max(0.0, (busy - busy0) - run) / wall
+        self._last = (now, busy, cpu)
 
     def others(self) -> float | None:
-        """Cores' worth of CPU other processes used in the watched spans (None before any was watched)."""
-        return self.other_cpu / self.wall if self.wall > 0.0 else None
+        """Cores' worth of CPU other processes used between the last two samples (None before two)."""
+        return self._others

@@ -12,8 +12,9 @@ Beside other processes that compute (a second run, a study, a build), two thread
 a parallel region waits for its slowest thread, and a thread whose core is taken waits for a time slice
 (benchmarks/results/threads.md: up to 1.3 times one thread's time). So unless the user fixed the count
 (--threads, SPHFSI_THREADS or NUMBA_NUM_THREADS), every participant computes inside `process_governor()
-.computing()`, which watches how much of this process's cores other processes use while it computes
-(core/cpu_share.py) and, every DECIDE_AFTER seconds of computing, takes as many threads as cores are left free
+.computing()`, which watches how much of this process's cores processes outside the run use (core/cpu_share.py:
+the run is this process and, for a service, its coupler and the other services) and, at the end of a
+computation DECIDE_AFTER seconds or more after its last look, takes as many threads as cores are left free
 (rounded, at least one, at most numba's pool). The results do not depend on the count (every parallel loop
 writes per particle; tested bitwise), so a run whose count changes on the way computes the same numbers.
 """
@@ -28,7 +29,11 @@ import numba
 from . import thread_count
 from .cpu_share import CpuShareWatch
 
-DECIDE_AFTER = 0.5   # [s] of computing between two decisions: some tens of clock ticks, few wrong verdicts
+DECIDE_AFTER = 0.5   # [s] between two looks: some tens of clock ticks, and a look's cost (0.5 ms) is 0.1 %
+
+
+def _now() -> float:
+    return time.monotonic()
 
 
 def threads_for(n_items: int, items_per_thread: int) -> int:
@@ -71,32 +76,35 @@ class ThreadGovernor:
         self.changes = 0
         self.seconds: dict[int, float] = {}   # threads -> seconds computed on them
         self._depth = 0
+        self._sampled = None                  # monotonic time of the watch's last sample
 
     @contextmanager
     def computing(self):
-        if self._depth:            # a participant's computation inside another's: measured once, outside
+        if self._depth:            # a participant's computation inside another's: counted once, outside
             yield
             return
         self._depth += 1
         threads = self.current if self.adaptive else numba.get_num_threads()
-        if self.adaptive and numba.get_num_threads() != threads:
-            numba.set_num_threads(threads)
-        start = time.monotonic()
         if self.adaptive:
-            self.watch.start()
+            if numba.get_num_threads() != threads:
+                numba.set_num_threads(threads)
+            if self._sampled is None:
+                self.watch.sample()
+                self._sampled = _now()
+        start = _now()
         try:
             yield
         finally:
             self._depth -= 1
-            self.seconds[threads] = self.seconds.get(threads, 0.0) + time.monotonic() - start
-            if self.adaptive:
-                self.watch.stop()
-                if self.watch.wall >= DECIDE_AFTER:
-                    self._decide()
+            now = _now()
+            self.seconds[threads] = self.seconds.get(threads, 0.0) + now - start
+            if self.adaptive and now - self._sampled >= DECIDE_AFTER:
+                self.watch.sample()
+                self._sampled = now
+                self._decide()
 
     def _decide(self) -> None:
         others = self.watch.others()
-        self.watch.reset()
         if others is None:
             return
         free = self.cores - others

@@ -30,7 +30,7 @@ import time
 import zmq
 from zmq.utils.monitor import recv_monitor_message
 
-from sphfsi.core import thread_count
+from sphfsi.core import cpu_share, thread_count
 from sphfsi.core.case import CaseError, validate_case
 
 from . import security, wire
@@ -475,6 +475,7 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
     worker.setsockopt(zmq.LINGER, 0)
     worker.bind(pair_address)
     parent = _ParentWatch(parent_pid, pdeathsig) if parent_pid else None
+    cpu_share.set_run_root(parent_pid)   # the coupler and the other services take turns with this one
     frontend = _Frontend(service, ctx, endpoint, pair_address, parent=parent, idle_grace=idle_grace,
                          coupler_timeout=coupler_timeout, max_message_bytes=max_message_bytes, log=log,
                          curve_server=guard.apply if guard is not None else None)

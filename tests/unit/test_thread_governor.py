@@ -13,25 +13,19 @@ from sphfsi.core.threads import ThreadGovernor, kernel_threads
 
 
 class FakeWatch:
-    """Other processes' CPU as the test says, each span as long as the test says."""
+    """Other processes' CPU as the test says."""
 
     available = True
 
-    def __init__(self, others, span):
-        self.value, self.span = others, span
-        self.reset()
+    def __init__(self, others):
+        self.value = others
+        self.samples = 0
 
-    def reset(self):
-        self.wall = 0.0
-
-    def start(self):
-        pass
-
-    def stop(self):
-        self.wall += self.span
+    def sample(self):
+        self.samples += 1
 
     def others(self):
-        return self.value if self.wall else None
+        return self.value if self.samples > 1 else None
 
 
 @pytest.fixture
@@ -41,23 +35,34 @@ def restore_numba_threads():
     numba.set_num_threads(before)
 
 
-def _compute(governor, times=1):
+def _compute(governor, times=1, seconds=0.0):
+    """`times` computations of `seconds` each (the governor's clock: monotonic time, moved on by the test)."""
     seen = []
     for _ in range(times):
         with governor.computing():
             seen.append(numba.get_num_threads())
+            CLOCK[0] += seconds
     return seen
+
+
+CLOCK = [1000.0]
+
+
+@pytest.fixture(autouse=True)
+def test_clock(monkeypatch):
+    monkeypatch.setattr(threads, "_now", lambda: CLOCK[0])
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs a pool of two threads")
 def test_a_competitor_takes_one_thread_away_and_leaving_gives_it_back(restore_numba_threads):
-    watch = FakeWatch(others=1.0, span=threads.DECIDE_AFTER / 2)
+    watch = FakeWatch(others=1.0)
     governor = ThreadGovernor(ceiling=2, adaptive=True, watch=watch, cores=2)
-    assert _compute(governor, 2) == [2, 2]            # the verdict needs DECIDE_AFTER seconds of computing
-    assert _compute(governor, 2) == [1, 1]
+    half = threads.DECIDE_AFTER / 2
+    assert _compute(governor, 2, half) == [2, 2]      # a verdict DECIDE_AFTER seconds after the first look
+    assert _compute(governor, 2, half) == [1, 1]
     watch.value = 0.1
-    assert _compute(governor, 2) == [1, 1]
-    assert _compute(governor, 1) == [2]
+    assert _compute(governor, 2, half) == [1, 1]
+    assert _compute(governor, 1, half) == [2]
     assert governor.changes == 2
     assert governor.summary()["policy"] == "adaptive" and set(governor.summary()["seconds"]) == {"1", "2"}
 
@@ -65,16 +70,16 @@ def test_a_competitor_takes_one_thread_away_and_leaving_gives_it_back(restore_nu
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs a pool of two threads")
 def test_half_a_core_taken_keeps_both_threads_and_one_and_a_half_leaves_one(restore_numba_threads):
     for others, expected in ((0.4, 2), (0.6, 1), (1.6, 1)):
-        governor = ThreadGovernor(ceiling=2, adaptive=True, watch=FakeWatch(others, threads.DECIDE_AFTER), cores=2)
-        _compute(governor)
+        governor = ThreadGovernor(ceiling=2, adaptive=True, watch=FakeWatch(others), cores=2)
+        _compute(governor, 1, threads.DECIDE_AFTER)
         assert governor.current == expected, others
 
 
 def test_a_count_the_user_fixed_is_left_alone(restore_numba_threads):
     numba.set_num_threads(1)
     governor = ThreadGovernor(ceiling=numba.config.NUMBA_NUM_THREADS, adaptive=False,
-                              watch=FakeWatch(0.0, threads.DECIDE_AFTER), cores=2)
-    assert _compute(governor, 3) == [1, 1, 1]
+                              watch=FakeWatch(0.0), cores=2)
+    assert _compute(governor, 3, threads.DECIDE_AFTER) == [1, 1, 1]
     assert governor.summary()["policy"] == "fixed" and governor.changes == 0
 
 
@@ -87,11 +92,11 @@ def test_the_users_settings_make_the_count_fixed(monkeypatch):
 
 
 def test_a_computation_inside_another_is_counted_once(restore_numba_threads):
-    governor = ThreadGovernor(ceiling=2, adaptive=True, watch=FakeWatch(0.0, 0.1), cores=2)
+    governor = ThreadGovernor(ceiling=2, adaptive=True, watch=FakeWatch(0.0), cores=2)
     with governor.computing():
         with governor.computing():
-            pass
-    assert governor.watch.wall == pytest.approx(0.1)
+            CLOCK[0] += 0.25
+    assert governor.seconds == {2: pytest.approx(0.25)}
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs a pool of two threads")
@@ -112,11 +117,11 @@ def test_the_stat_file_is_read_for_the_cores_asked_for(tmp_path):
     assert cpu_share.cores_busy_seconds(None, str(tmp_path / "absent")) is None
 
 
-def _others_while_waiting(seconds=1.0):
-    watch = cpu_share.CpuShareWatch()
-    watch.start()
+def _others_while_waiting(seconds=1.0, run_root=None):
+    watch = cpu_share.CpuShareWatch(run_root=run_root)
+    watch.sample()
     time.sleep(seconds)
-    watch.stop()
+    watch.sample()
     return watch.others()
 
 
@@ -131,3 +136,24 @@ def test_the_watch_sees_a_competing_process():
         busy.kill()
         busy.wait()
     assert loaded - baseline > 0.6, (baseline, loaded)
+
+
+@pytest.mark.skipif(not cpu_share.CpuShareWatch().available, reason="needs /proc/stat")
+def test_a_process_of_the_run_is_no_competitor():
+    """A service's coupler and the coupler's children take turns with it: their CPU is the run's."""
+    import os
+    baseline = _others_while_waiting()
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])   # a child of this process
+    try:
+        time.sleep(0.3)
+        as_root = _others_while_waiting(run_root=os.getpid())
+    finally:
+        busy.kill()
+        busy.wait()
+    assert as_root - baseline < 0.3, (baseline, as_root)
+
+
+def test_a_process_cpu_time_is_read_and_a_gone_one_is_none():
+    import os
+    assert cpu_share.process_cpu_seconds(os.getpid()) > 0.0
+    assert cpu_share.process_cpu_seconds(2 ** 22 + 12345) is None
