@@ -131,13 +131,16 @@ def unanchored_rows(A):
     return ~has_anchor[label], label
 
 
-def check_anchored(A):
-    """Raise PPEError when the system is singular in the way a PPE can be (see `unanchored_rows`)."""
+def check_anchored(A, groups: bool = True):
+    """Raise PPEError when the system is singular in the way a PPE can be (see `unanchored_rows`); with
+    groups=False only the diagonal is checked (the caller anchored every group itself)."""
     A = sp.csr_matrix(A)
     d = A.diagonal()
     if not (d > 0.0).all():
         bad = np.nonzero(~(d > 0.0))[0]
         raise PPEError(f"PPE matrix has {len(bad)} rows with a non-positive diagonal (first: row {bad[0]})")
+    if not groups:
+        return
     free, label = unanchored_rows(A)
     if free.any():
         groups = len(np.unique(label[free]))
@@ -200,8 +203,10 @@ class PressureSolver:
         self.gmres_restart = int(gmres_restart)
         self.amg_kind = amg_kind
 
-    def solve(self, A, b, x0=None):
-        """Returns (p, info), info = {"iterations", "residual", "method", "setup_seconds", "solve_seconds"}."""
+    def solve(self, A, b, x0=None, anchored: bool = False):
+        """Returns (p, info), info = {"iterations", "residual", "method", "setup_seconds", "solve_seconds"}.
+        `anchored`: the caller has given every connected group a Dirichlet row already (the fluid step does,
+        solver._anchor), so the group search (4 ms a step at 10 000 particles) is not repeated here."""
         A = sp.csr_matrix(A)
         b = np.asarray(b, dtype=np.float64)
         if b.shape != (A.shape[0],):
@@ -209,7 +214,7 @@ class PressureSolver:
         if not np.isfinite(b).all():
             raise PPEError(f"{self.method}: right-hand side is not finite")
         if self.check:
-            check_anchored(A)
+            check_anchored(A, groups=not anchored)
         bnorm = np.linalg.norm(b)
         info = {"iterations": 0, "residual": 0.0, "method": self.method, "setup_seconds": 0.0, "solve_seconds": 0.0}
         if bnorm == 0.0:

@@ -272,7 +272,7 @@ class FluidSolver:
             rhs[:nf] += (1.0 - alpha) * A.diagonal()[:nf] * self._surface_pressure(S)
         A, rhs, anchored = self._anchor(A, rhs, div_r)
         x0 = np.concatenate([self.p] + [b.p for b in B])
-        P, info = self.ppe.solve(A, rhs, x0)
+        P, info = self.ppe.solve(A, rhs, x0, anchored=True)
         p_f = P[:nf]
         start = nf
         for b in B:

@@ -233,3 +233,16 @@ def test_a_solver_given_the_kept_state_solves_to_the_same_bits():
 def test_a_kept_state_that_is_no_matrix_is_refused(bad):
     with pytest.raises(ValueError, match="PPE state"):
         PressureSolver("amg").set_reuse_state(bad)
+
+
+def test_a_system_the_caller_anchored_skips_the_group_search_but_not_the_diagonal():
+    import scipy.sparse as sp
+    from sphfsi.fluid_service.ppe import PPEError, PressureSolver
+    floating = sp.csr_matrix(np.array([[1.0, -1.0], [-1.0, 1.0]]))   # pure Neumann: singular
+    with pytest.raises(PPEError, match="singular"):
+        PressureSolver("direct").solve(floating, np.array([1.0, -1.0]))
+    bad_diagonal = sp.csr_matrix(np.array([[0.0, 0.0], [0.0, 1.0]]))
+    with pytest.raises(PPEError, match="non-positive diagonal"):
+        PressureSolver("direct").solve(bad_diagonal, np.array([1.0, 1.0]), anchored=True)
+    p, _ = PressureSolver("direct").solve(sp.identity(2, format="csr"), np.array([1.0, 2.0]), anchored=True)
+    assert p.tolist() == [1.0, 2.0]
