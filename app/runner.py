@@ -8,7 +8,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.output import RunWriter, StepLog
 from sphfsi.core.protocol.contract import ParticipantFailure
-from sphfsi.core.threads import process_governor
+from sphfsi.core.threads import thread_governor
 from sphfsi.coupler.call_costs import TimedParticipant
 from sphfsi.coupler.coupling import make_scheme
 from sphfsi.coupler.divergence import CouplingFailure
@@ -75,7 +75,7 @@ def thread_use(participants) -> dict:
                 return p.thread_use()
             except RemoteError:   # a report, not worth failing a finished run over
                 return None
-        return process_governor().summary()
+        return thread_governor().summary()
     return {p.kind: use(p) for p in participants}
 
 

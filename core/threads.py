@@ -11,7 +11,7 @@ keeps its own).
 Beside other processes that compute (a second run, a study, a build), two threads on two cores lose against one:
 a parallel region waits for its slowest thread, and a thread whose core is taken waits for a time slice
 (benchmarks/results/threads.md: up to 1.3 times one thread's time). So unless the user fixed the count
-(--threads, SPHFSI_THREADS or NUMBA_NUM_THREADS), every participant computes inside `process_governor()
+(--threads, SPHFSI_THREADS or NUMBA_NUM_THREADS), every participant computes inside `thread_governor()
 .computing()`, which watches how much of this process's cores processes outside the run use (core/cpu_share.py:
 the run is this process and, for a service, its coupler and the other services) and, at the end of a
 computation DECIDE_AFTER seconds or more after its last look, takes as many threads as cores are left free
@@ -123,7 +123,7 @@ _GOVERNORS: dict[int, ThreadGovernor] = {}
 _LOCK = threading.Lock()
 
 
-def process_governor() -> ThreadGovernor:
+def thread_governor() -> ThreadGovernor:
     """The governor of the calling thread (numba's count is per thread), made at its first use from numba's
     count then and whether the user fixed it."""
     key = threading.get_ident()

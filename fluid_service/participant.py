@@ -5,7 +5,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
 from sphfsi.core.kernel import SUPPORT, w
-from sphfsi.core.threads import process_governor
+from sphfsi.core.threads import thread_governor
 
 from .free_surface import FREE_SURFACE, SPLASH
 from .ppe import PPEError
@@ -139,7 +139,7 @@ class FluidParticipant:
     def advance(self, t: float) -> dict:
         check_forward(t, self.solver.t, "fluid")
         try:
-            with process_governor().computing():
+            with thread_governor().computing():
                 steps = self.solver.advance_to(t, hold=self._hold)
         except (FluidInstability, PPEError) as e:
             raise ParticipantFailure(f"fluid: {e}", self.solver.t) from e

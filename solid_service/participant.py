@@ -5,7 +5,7 @@ from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, ch
 from sphfsi.core.case.schema import Case
 from sphfsi.core.interface import interface_indices
 from sphfsi.core.probes import MaterialProbes
-from sphfsi.core.threads import process_governor
+from sphfsi.core.threads import thread_governor
 
 from .scene import build_solver, thickness_warnings
 from .solver import SolidInstability
@@ -60,7 +60,7 @@ class SolidParticipant:
     def advance(self, t: float) -> dict:
         check_forward(t, self.solver.t, "solid")
         try:
-            with process_governor().computing():
+            with thread_governor().computing():
                 steps = self.solver.advance_to(t)
         except SolidInstability as e:
             raise ParticipantFailure(str(e), e.time) from e

@@ -96,7 +96,7 @@ def _thread_use() -> dict | None:
     """What the participant's kernels computed on so far (core/threads.py's governor of this, the main,
     thread), None before the participant loaded it."""
     threads = sys.modules.get("sphfsi.core.threads")
-    return None if threads is None else threads.process_governor().summary()
+    return None if threads is None else threads.thread_governor().summary()
 
 
 class _BatchItemFailed(Exception):
