@@ -53,30 +53,30 @@ def reached(participant) -> str:
     return "in this process"
 
 
+def _untimed(p):
+    return p.wrapped if isinstance(p, TimedParticipant) else p
+
+
 def kernel_threads(participants) -> dict:
     """kind -> the numba threads its kernels may use (a service's as its handshake said)."""
     def count(p):
-        if isinstance(p, TimedParticipant):
-            p = p.wrapped
         if isinstance(p, RemoteParticipant):
             return p.service_info.get("threads")
         return numba.get_num_threads()
-    return {p.kind: count(p) for p in participants}
+    return {p.kind: count(_untimed(p)) for p in participants}
 
 
 def thread_use(participants) -> dict:
     """kind -> what its kernels computed on (core/threads.py: policy, seconds per thread count, changes); the
     participants of this process share one record."""
     def use(p):
-        if isinstance(p, TimedParticipant):
-            p = p.wrapped
         if isinstance(p, RemoteParticipant):
             try:
                 return p.thread_use()
             except RemoteError:   # a report, not worth failing a finished run over
                 return None
         return thread_governor().summary()
-    return {p.kind: use(p) for p in participants}
+    return {p.kind: use(_untimed(p)) for p in participants}
 
 
 def built_models(participants, infos, scheme) -> dict:

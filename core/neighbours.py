@@ -95,6 +95,13 @@ def neighbour_lists(query: np.ndarray, radius: float, source: np.ndarray | None 
         return np.zeros(query.shape[0] + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
     if not (np.isfinite(src).all() and np.isfinite(query).all()):
         raise ValueError("neighbour search given non-finite particle positions")
+    x0, y0, nx, ny = _grid(src, radius)
+    cell_start, order = _bin_sources(src, radius, x0, y0, nx, ny)
+    return _search(query, src, radius, x0, y0, nx, ny, cell_start, order, same)
+
+
+def _grid(src: np.ndarray, radius: float):
+    """(x0, y0, nx, ny): the cell grid of side `radius` over the source particles (a search's and its reversal's)."""
     x0, y0 = src.min(axis=0) - 1e-9 * radius
     x1, y1 = src.max(axis=0)
     nx = int((x1 - x0) / radius) + 1
@@ -103,8 +110,7 @@ def neighbour_lists(query: np.ndarray, radius: float, source: np.ndarray | None 
         raise ValueError(
             f"particles spread over {x1 - x0:.3g} m x {y1 - y0:.3g} m, {nx * ny} search cells for "
             f"{src.shape[0]} particles: a particle has left the domain")
-    cell_start, order = _bin_sources(src, radius, x0, y0, nx, ny)
-    return _search(query, src, radius, x0, y0, nx, ny, cell_start, order, same)
+    return x0, y0, nx, ny
 
 
 @nb.njit(cache=True, nogil=True)
@@ -132,11 +138,7 @@ def reversed_lists(offsets: np.ndarray, nbrs: np.ndarray, query: np.ndarray, rad
     query = np.ascontiguousarray(query, dtype=np.float64)
     if query.shape[0] == 0 or n_source == 0:
         return np.zeros(n_source + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    x0, y0 = query.min(axis=0) - 1e-9 * radius
-    x1, y1 = query.max(axis=0)
-    nx = int((x1 - x0) / radius) + 1
-    ny = int((y1 - y0) / radius) + 1
-    _, order = _bin_sources(query, radius, x0, y0, nx, ny)
+    _, order = _bin_sources(query, radius, *_grid(query, radius))
     return _transpose(offsets, nbrs, n_source, order)
 
 

@@ -131,15 +131,15 @@ def unanchored_rows(A):
     return ~has_anchor[label], label
 
 
-def check_anchored(A, groups: bool = True):
+def check_anchored(A, search_groups: bool = True):
     """Raise PPEError when the system is singular in the way a PPE can be (see `unanchored_rows`); with
-    groups=False only the diagonal is checked (the caller anchored every group itself)."""
+    search_groups=False only the diagonal is checked (the caller anchored every group itself)."""
     A = sp.csr_matrix(A)
     d = A.diagonal()
     if not (d > 0.0).all():
         bad = np.nonzero(~(d > 0.0))[0]
         raise PPEError(f"PPE matrix has {len(bad)} rows with a non-positive diagonal (first: row {bad[0]})")
-    if not groups:
+    if not search_groups:
         return
     free, label = unanchored_rows(A)
     if free.any():
@@ -214,7 +214,7 @@ class PressureSolver:
         if not np.isfinite(b).all():
             raise PPEError(f"{self.method}: right-hand side is not finite")
         if self.check:
-            check_anchored(A, groups=not anchored)
+            check_anchored(A, search_groups=not anchored)
         bnorm = np.linalg.norm(b)
         info = {"iterations": 0, "residual": 0.0, "method": self.method, "setup_seconds": 0.0, "solve_seconds": 0.0}
         if bnorm == 0.0:
@@ -262,13 +262,17 @@ class PressureSolver:
         """The hierarchy for A: the kept one with A as its finest level, or a new one (class docstring)."""
         if (self._hierarchy is None or self._stale or self._uses >= self.amg_reuse
                 or self._source[3] != A.shape):
-            self._hierarchy = self._build_hierarchy(A)
-            self._source = (A.data.copy(), A.indices.copy(), A.indptr.copy(), A.shape)
-            self._uses, self._fresh, self._stale = 0, 0, False
+            self._keep(A, 0, 0, False)
         else:
             self._hierarchy.levels[0].A = A
         self._uses += 1
         return self._hierarchy
+
+    def _keep(self, A, uses: int, fresh: int, stale: bool) -> None:
+        """Build the hierarchy of A and keep it with the matrix it came from and its counts."""
+        self._hierarchy = self._build_hierarchy(A)
+        self._source = (A.data.copy(), A.indices.copy(), A.indptr.copy(), A.shape)
+        self._uses, self._fresh, self._stale = uses, fresh, stale
 
     def _counted(self, iterations: int) -> None:
         """After an AMG-preconditioned call: remember what a fresh hierarchy needs, mark a worn one stale."""
@@ -308,9 +312,7 @@ class PressureSolver:
             uses, fresh, stale = int(state["uses"]), int(state["fresh"]), bool(state["stale"])
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"PPE state: not a matrix the pressure solver kept ({e})") from None
-        self._hierarchy = self._build_hierarchy(A)
-        self._source = (A.data.copy(), A.indices.copy(), A.indptr.copy(), A.shape)
-        self._uses, self._fresh, self._stale = uses, fresh, stale
+        self._keep(A, uses, fresh, stale)
 
     def _preconditioner(self, A):
         n = A.shape[0]
