@@ -32,6 +32,8 @@ from scipy.sparse.csgraph import connected_components
 
 from sphfsi.core.kernel import grad_w
 
+from . import multigrid
+
 ETA_FACTOR = 0.1  # eta = 0.1 h keeps 1/(r^2 + eta^2) finite for (near-)coincident particles
 
 
@@ -155,6 +157,9 @@ def check_anchored(A, search_groups: bool = True):
 # 4 418 rows 7 -> 6 BiCGSTAB iterations, 20.5 -> 13.4 ms; 15 000 rows 8 -> 7, 77.8 -> 50.9 ms. Jacobi (11 and 14
 # iterations), PMIS coarsening (9, 12) and a strength threshold of 0.5 (6 iterations, more levels) were slower.
 RS_PRESMOOTHER = ("gauss_seidel", {"sweep": "forward"})
+# the compiled solve applies the coarsest level's dense inverse; pyamg stops coarsening at 500 rows, so this is
+# only passed when it runs out of levels
+COARSE_DENSE_LIMIT = 2000
 RS_POSTSMOOTHER = ("gauss_seidel", {"sweep": "backward"})
 
 
@@ -174,6 +179,8 @@ class PressureSolver:
     beyond what the fresh one needed. The hierarchy's source matrix and counts are part of the fluid's state
     (reuse_state / set_reuse_state), so that a run resumed from a checkpoint makes the same hierarchies.
     The residual reported is recomputed from the returned p, not taken from the Krylov recursion.
+    With the Ruge-Stuben hierarchy the BiCGSTAB iterations and V-cycles run compiled (multigrid.py: the same
+    recursion and cycle, one numba call per solve instead of pyamg's and scipy's Python loops).
     """
     METHODS = ("direct", "ilu_bicgstab", "ilu_gmres", "amg")
     REBUILD_AFTER = 2   # iterations beyond the fresh hierarchy's that make the next call rebuild it
@@ -190,6 +197,7 @@ class PressureSolver:
             raise ValueError(f"amg_reuse must be an integer >= 1, got {amg_reuse!r}")
         self.amg_reuse = amg_reuse
         self._hierarchy = None   # the AMG solver kept across calls, built from _source
+        self._flat = None        # its levels for the compiled solve (multigrid.FlatHierarchy), or None
         self._source = None      # (data, indices, indptr, shape) of the matrix it was built from
         self._uses = 0           # calls it has served
         self._fresh = 0          # iterations of its first call
@@ -258,6 +266,17 @@ class PressureSolver:
         # splu, not the default pinv: an SVD of the coarsest level costs more than the whole V-cycle
         return ml
 
+    def _flatten(self, ml):
+        """The compiled solve's form of hierarchy `ml`, or None where pyamg's own cycle runs: smoothed
+        aggregation (other smoothers), or a coarsest level too large for a dense inverse."""
+        if self.amg_kind != "ruge_stuben" or ml.levels[-1].A.shape[0] > COARSE_DENSE_LIMIT:
+            return None
+        try:
+            return multigrid.FlatHierarchy.from_pyamg(ml)
+        except np.linalg.LinAlgError as e:
+            raise PPEError(f"PPE solver amg: the coarsest level ({ml.levels[-1].A.shape[0]} rows) is singular: "
+                           f"{e}") from e
+
     def _amg(self, A):
         """The hierarchy for A: the kept one with A as its finest level, or a new one (class docstring)."""
         if (self._hierarchy is None or self._stale or self._uses >= self.amg_reuse
@@ -271,6 +290,7 @@ class PressureSolver:
     def _keep(self, A, uses: int, fresh: int, stale: bool) -> None:
         """Build the hierarchy of A and keep it with the matrix it came from and its counts."""
         self._hierarchy = self._build_hierarchy(A)
+        self._flat = self._flatten(self._hierarchy)
         self._source = (A.data.copy(), A.indices.copy(), A.indptr.copy(), A.shape)
         self._uses, self._fresh, self._stale = uses, fresh, stale
 
@@ -293,7 +313,7 @@ class PressureSolver:
         """Rebuild the hierarchy a reuse_state() describes (the same hierarchy: its setup is deterministic);
         `rows`: the matrix size the caller's system has (a kept matrix of another size is refused)."""
         if state is None:
-            self._hierarchy = self._source = None
+            self._hierarchy = self._source = self._flat = None
             self._uses = self._fresh = 0
             self._stale = False
             return
@@ -329,6 +349,10 @@ class PressureSolver:
         M = self._preconditioner(A)
         t1 = time.perf_counter()
         x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
+        if self.method == "amg" and self._flat is not None:
+            x, count = self._compiled(A, b, x, bnorm)
+            self._counted(count)
+            return x, count, t1 - t0, time.perf_counter() - t1
         count = [0]
 
         def tick(_):
@@ -354,3 +378,19 @@ class PressureSolver:
         if self.method == "amg":
             self._counted(count[0])
         return x, count[0], t1 - t0, time.perf_counter() - t1
+
+    def _compiled(self, A, b, x, bnorm):
+        """_krylov's restarts with multigrid.amg_bicgstab: (x, iterations)."""
+        count = 0
+        inner = 0.5 * self.rtol
+        for _ in range(4):
+            left = self.max_iterations - count
+            if left <= 0:
+                break
+            x, done, _code = multigrid.amg_bicgstab(A, b, x, inner * bnorm, left, self._flat)
+            count += done
+            res = self._residual(A, x, b, bnorm)
+            if not math.isfinite(res) or res <= self.rtol:
+                break
+            inner *= 0.2
+        return x, count

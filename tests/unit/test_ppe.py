@@ -246,3 +246,68 @@ def test_a_system_the_caller_anchored_skips_the_group_search_but_not_the_diagona
         PressureSolver("direct").solve(bad_diagonal, np.array([1.0, 1.0]), anchored=True)
     p, _ = PressureSolver("direct").solve(sp.identity(2, format="csr"), np.array([1.0, 2.0]), anchored=True)
     assert p.tolist() == [1.0, 2.0]
+
+
+# ---- the compiled BiCGSTAB + V-cycle (fluid_service/multigrid.py) against pyamg's cycle and scipy's recursion
+def _rs_hierarchy(A):
+    import pyamg
+    from sphfsi.fluid_service.ppe import RS_POSTSMOOTHER, RS_PRESMOOTHER
+    return pyamg.ruge_stuben_solver(A, max_coarse=500, coarse_solver="splu", presmoother=RS_PRESMOOTHER,
+                                    postsmoother=RS_POSTSMOOTHER)
+
+
+def _larger_nonsymmetric(n_side=60, seed=4):
+    rng = np.random.default_rng(seed)
+    dx = 1.0 / n_side
+    pos = lattice_block((0.0, 0.0), (1.0, 1.0), dx) + 0.1 * dx * rng.uniform(-1, 1, (n_side * n_side, 2))
+    vol = dx * dx * rng.uniform(0.8, 1.2, len(pos))
+    alpha = np.clip((1.0 - pos[:, 1]) / (3 * dx) - 0.5, 0.0, 1.0)
+    return one_set(pos, vol, 1.2 * dx, alpha), alpha * (1.0 + rng.standard_normal(len(pos)))
+
+
+def test_the_compiled_v_cycle_is_pyamgs_to_round_off():
+    from sphfsi.fluid_service import multigrid
+    A, b = _larger_nonsymmetric()
+    ml = _rs_hierarchy(A)
+    assert len(ml.levels) >= 3   # a real descent, not only the coarse solve
+    z_pyamg = ml.aspreconditioner(cycle="V") @ b
+    z = multigrid.vcycle(A, b, multigrid.FlatHierarchy.from_pyamg(ml))
+    assert np.abs(z - z_pyamg).max() <= 1e-12 * np.abs(z_pyamg).max()
+
+
+def test_the_compiled_bicgstab_takes_scipys_iterations_to_the_same_solution():
+    import scipy.sparse.linalg as spla
+    from sphfsi.fluid_service import multigrid
+    A, b = _larger_nonsymmetric(seed=5)
+    ml = _rs_hierarchy(A)
+    count = [0]
+    x_scipy, code = spla.bicgstab(A, b, rtol=1e-10, atol=0.0, maxiter=100, M=ml.aspreconditioner(cycle="V"),
+                                  callback=lambda _: count.__setitem__(0, count[0] + 1))
+    assert code == 0
+    x, iterations, code = multigrid.amg_bicgstab(A, b, np.zeros_like(b), 1e-10 * np.linalg.norm(b), 100,
+                                                 multigrid.FlatHierarchy.from_pyamg(ml))
+    assert code == multigrid.CONVERGED
+    assert iterations == count[0] and iterations >= 3
+    assert np.linalg.norm(x - x_scipy) <= 1e-9 * np.linalg.norm(x_scipy)
+    # out of iterations: said so, not taken for converged
+    _, iterations, code = multigrid.amg_bicgstab(A, b, np.zeros_like(b), 1e-14 * np.linalg.norm(b), 2,
+                                                 multigrid.FlatHierarchy.from_pyamg(ml))
+    assert (iterations, code) == (2, multigrid.NOT_CONVERGED)
+
+
+def test_a_system_of_one_level_is_solved_by_its_coarse_inverse():
+    from sphfsi.fluid_service import multigrid
+    A, b = nonsymmetric_problem(2)   # 900 rows: pyamg coarsens once or not at all; cut it to one level
+    small = A[:400, :400].tocsr() + sp.identity(400, format="csr")
+    ml = _rs_hierarchy(small)
+    assert len(ml.levels) == 1
+    z = multigrid.vcycle(small, b[:400], multigrid.FlatHierarchy.from_pyamg(ml))
+    assert np.linalg.norm(small @ z - b[:400]) <= 1e-10 * np.linalg.norm(b[:400])
+
+
+def test_an_empty_row_and_column_of_the_coarsest_level_is_left_out_as_superlu_would():
+    from sphfsi.fluid_service import multigrid
+    M = sp.csr_matrix(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, 0.0], [0.0, 0.0, 0.0]]))
+    inverse = multigrid.dense_inverse(M)
+    assert np.allclose(inverse[:2, :2] @ M.toarray()[:2, :2], np.eye(2))
+    assert not inverse[2].any() and not inverse[:, 2].any()
