@@ -120,6 +120,9 @@ def _parser() -> argparse.ArgumentParser:
     fmu_build.add_argument("-o", "--out", required=True, help="FMU file to write (SOLID.fmu)")
     fmu_build.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
                            help="override a case key before packaging (repeatable)")
+    fmu_build.add_argument("--bundle", action="store_true",
+                           help="carry the Python packages the solid imports inside the FMU, so that it runs on "
+                                "another machine with the same OS and Python (about 130 MB packed)")
     for command in (run, study, check, fmu_build):
         command.add_argument("--fidelity", choices=FIDELITIES, default=None,
                              help="the case's named settings: draft, standard (the case as written) or fine, each "
@@ -356,8 +359,9 @@ def cmd_serve(args) -> int:
 
 def cmd_fmu(args) -> int:
     from sphfsi.fmu.build import build_fmu
-    out = build_fmu(args.case, args.out, args.overrides)
-    print(f"built {out} (solid of {args.case})")
+    out = build_fmu(args.case, args.out, args.overrides, bundle=args.bundle)
+    size = out.stat().st_size / 1e6
+    print(f"built {out} (solid of {args.case}{', its packages bundled' if args.bundle else ''}; {size:.1f} MB)")
     return 0
 
 

@@ -34,6 +34,7 @@ from pathlib import Path
 from sphfsi.core.case import CaseError, load_case
 from sphfsi.solid_service.participant import SolidParticipant
 
+from .bundle import BUNDLE_DIR, package_closure
 from .solid_slave import CASE_FILE
 
 # where sphfsi is installed for the Python that builds the FMU (a venv's site-packages): a host whose Python
@@ -61,9 +62,12 @@ import site
 # finalising Python (a C master) met TBB's worker threads at exit and crashed (SIGSEGV after a complete run)
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
 
+_BUNDLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "{bundle_dir}")
 if importlib.util.find_spec("sphfsi") is None:
-    # the host's Python does not see the environment the FMU was built in: add it
-    site.addsitedir({site_packages!r})
+    if os.path.isdir(_BUNDLE):   # built with --bundle: the FMU carries the packages
+        site.addsitedir(_BUNDLE)
+    else:   # the host's Python does not see the environment the FMU was built in: add it
+        site.addsitedir({site_packages!r})
 
 from sphfsi.fmu.solid_slave import SolidSlave  # noqa: E402
 
@@ -85,15 +89,16 @@ def script_names(case_name: str, case_text: str) -> tuple[str, str]:
     return f"sphfsi_solid_{case_name}_{digest}", f"SphfsiSolid_{case_name}_{digest}"
 
 
-def build_fmu(case_path, out_path, overrides=()) -> Path:
+def build_fmu(case_path, out_path, overrides=(), bundle: bool = False) -> Path:
     """Write the solid of the case (with `--set`-style overrides) as an FMU to out_path (a file ending in .fmu).
-    Bad input (unreadable or invalid case, no [solid] section, a solid that cannot be assembled, an output
-    path that cannot be written) raises CaseError with a one-line message."""
+    `bundle`: the FMU carries the Python packages the solid imports (bundle.py), so that it runs where this
+    environment is not. Bad input (unreadable or invalid case, no [solid] section, a solid that cannot be
+    assembled, an output path that cannot be written) raises CaseError with a one-line message."""
     case, raw = load_case(case_path, list(overrides))
-    return build_case_fmu(case, raw, str(case_path), out_path)
+    return build_case_fmu(case, raw, str(case_path), out_path, bundle=bundle)
 
 
-def build_case_fmu(case, raw: dict, source: str, out_path) -> Path:
+def build_case_fmu(case, raw: dict, source: str, out_path, bundle: bool = False) -> Path:
     """As build_fmu, for a case already loaded (`case, raw = sphfsi.core.case.load_case(...)`; source names it in
     messages)."""
     if case.solid is None:
@@ -111,11 +116,13 @@ def build_case_fmu(case, raw: dict, source: str, out_path) -> Path:
     with tempfile.TemporaryDirectory(prefix="sphfsi_fmu_") as tmp:
         tmp = Path(tmp)
         script = tmp / f"{module}.py"
-        script.write_text(_SCRIPT.format(case=case.case.name, cls=cls, site_packages=SITE_PACKAGES))
+        script.write_text(_SCRIPT.format(case=case.case.name, cls=cls, site_packages=SITE_PACKAGES,
+                                         bundle_dir=BUNDLE_DIR))
         (tmp / CASE_FILE).write_text(text)
+        bundled = [package_closure(tmp / BUNDLE_DIR, tmp / CASE_FILE)] if bundle else []
         plain = tmp / "pythonfmu.fmu"
         try:
-            FmuBuilder.build_FMU(script, dest=plain, project_files=[tmp / CASE_FILE],
+            FmuBuilder.build_FMU(script, dest=plain, project_files=[tmp / CASE_FILE, *bundled],
                                  canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         finally:
             # the builder imports the script from the temporary folder and leaves both behind
@@ -124,16 +131,36 @@ def build_case_fmu(case, raw: dict, source: str, out_path) -> Path:
             sys.modules.pop(module, None)
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
-            _with_guard(plain, out, guard, max_step=case.case.end_time)
+            _with_guard(plain, out, guard, max_step=case.case.end_time, bundled=bundle)
         except OSError as e:
             raise CaseError(f"{out}: cannot write the FMU: {e.strerror or e}") from None
     return out
 
 
-def guard_table(model_description: bytes, backend: str, max_step: float) -> str:
+def python_runtime(bundled: bool) -> list[str]:
+    """The guard table's lines on the Python that builds the FMU, for a host that has none (fmi2_guard.c,
+    start_python): its shared library (absolute, and its soname for the same Python installed elsewhere), its
+    prefix and standard library, and the site directories of this environment (not for a bundled FMU, which
+    carries its packages); none for a Python without a shared library (such a host cannot embed it)."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return []
+    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
+    library = Path(sysconfig.get_config_var("LIBDIR")) / soname
+    if not library.is_file():
+        return []
+    lines = [f"python_library {library.resolve()}", f"python_soname {soname}", f"python_home {sys.base_prefix}",
+             f"python_stdlib {sysconfig.get_paths()['stdlib']}"]
+    if bundled:
+        return lines + ["bundled 1"]
+    sites = dict.fromkeys([SITE_PACKAGES, sysconfig.get_paths()["platlib"]])
+    return lines + [f"python_path {site}" for site in sites]
+
+
+def guard_table(model_description: bytes, backend: str, max_step: float, bundled: bool = False) -> str:
     """The guard's table (resources/fmi2_guard.txt) for a model description: its GUID, the backend's file name,
-    the bound on one doStep's size [s], the value reference of solid_time, and one line per variable: value
-    reference, type, causality, variability, initial ('-' when not given) and name."""
+    the bound on one doStep's size [s], the value reference of solid_time, the Python to start for a host
+    without one (python_runtime), and one line per variable: value reference, type, causality, variability,
+    initial ('-' when not given) and name."""
     root = ET.fromstring(model_description)
     variables = root.find("ModelVariables")
     rows, time_vr = [], None
@@ -148,13 +175,13 @@ def guard_table(model_description: bytes, backend: str, max_step: float) -> str:
     if time_vr is None:
         raise RuntimeError("solid FMU: the model description has no variable solid_time")
     lines = [GUARD_FORMAT, f"guid {root.get('guid')}", f"backend {backend}", f"max_step_size {max_step!r}",
-             f"time_vr {time_vr}", f"variables {max(r[0] for r in rows) + 1}"]
+             f"time_vr {time_vr}", *python_runtime(bundled), f"variables {max(r[0] for r in rows) + 1}"]
     lines += [f"var {vr} {kind} {causality} {variability} {initial} {name}"
               for vr, kind, causality, variability, initial, name in rows]
     return "\n".join(lines) + "\n"
 
 
-def _with_guard(plain: Path, out: Path, guard: bytes, max_step: float) -> None:
+def _with_guard(plain: Path, out: Path, guard: bytes, max_step: float, bundled: bool = False) -> None:
     """Write pythonfmu's FMU `plain` to `out` with the guard as its binary, pythonfmu's linux64 wrapper beside it
     as the backend, and the guard's table in its resources (no win64 binary)."""
     with zipfile.ZipFile(plain) as src:
@@ -167,8 +194,11 @@ def _with_guard(plain: Path, out: Path, guard: bytes, max_step: float) -> None:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
                 for item in src.infolist():
                     if not item.filename.startswith("binaries/"):
-                        dst.writestr(item, src.read(item))
-                dst.writestr(f"resources/{GUARD_TABLE}", guard_table(md, backend, max_step))
+                        # compressed (pythonfmu stores its files as they are), dates and modes kept
+                        packed = zipfile.ZipInfo(item.filename, item.date_time)
+                        packed.external_attr, packed.compress_type = item.external_attr, zipfile.ZIP_DEFLATED
+                        dst.writestr(packed, src.read(item))
+                dst.writestr(f"resources/{GUARD_TABLE}", guard_table(md, backend, max_step, bundled))
                 dst.writestr(f"binaries/linux64/{identifier}.so", guard)
                 dst.writestr(f"binaries/linux64/{backend}", wrapper)
             os.replace(partial, out)

@@ -29,8 +29,9 @@
  *
  * Loading: the backend is loaded with dlopen (RTLD_NOW | RTLD_LOCAL) from this library's folder, or else from
  * <resources>/../binaries/linux64/, at the first fmi2Instantiate, and unloaded when this library is unloaded
- * with no live instance. The backend leaves the Python C API symbols to the host (libpython loaded with
- * RTLD_GLOBAL, or LD_PRELOAD); load_backend() is where this library would load libpython itself.
+ * with no live instance. The backend leaves the Python C API symbols to the host; a host without Python (a C or
+ * Java master, a Modelica tool) gets them from here: start_python() loads the Python library recorded at build
+ * time and starts the interpreter with the recorded module path before the backend is loaded.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -42,6 +43,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <wchar.h>
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -71,6 +74,8 @@ typedef struct {
 } fmi2CallbackFunctions;
 
 #define GUARD_FILE "fmi2_guard.txt"
+#define MAX_PATHS 8
+#define BUNDLE_DIR "site-packages"   /* in the FMU's resources, written by sphfsi fmu build --bundle */
 #define GUARD_FORMAT "sphfsi-fmi2-guard 1"
 
 /* ---- the backend's functions (pythonfmu's wrapper exports every one of them) ------------------------------- */
@@ -181,6 +186,14 @@ typedef struct {
     variable *vars;    /* indexed by value reference; type T_NONE: no such variable */
     size_t n_inputs;   /* for messages */
     fmi2ValueReference first_input, last_input;
+    /* the Python this FMU was built with (python_runtime below); empty: the host provides it */
+    char python_library[PATH_MAX];   /* its shared library, absolute */
+    char python_soname[64];          /* its soname, for the same Python installed elsewhere */
+    char python_home[PATH_MAX];      /* its prefix (PYTHONHOME) */
+    char python_stdlib[PATH_MAX];    /* its standard library: checked before the interpreter starts */
+    char python_path[MAX_PATHS][PATH_MAX];   /* site directories added to sys.path (the build's environment) */
+    int n_python_path;
+    int bundled;                     /* the FMU carries its packages: <resources>/site-packages first */
 } model;
 
 static void free_model(model *m) {
@@ -233,6 +246,24 @@ static model *read_model(const char *path, char *err, size_t err_size) {
             m->max_step = strtod(rest, &end);
             have_step = end != rest && isfinite(m->max_step) && m->max_step > 0;
             if (!have_step) why = "max_step_size is not a positive number";
+        } else if (strcmp(key, "python_library") == 0 || strcmp(key, "python_home") == 0 ||
+                   strcmp(key, "python_stdlib") == 0) {
+            char *into = strcmp(key, "python_library") == 0 ? m->python_library
+                       : strcmp(key, "python_home") == 0 ? m->python_home : m->python_stdlib;
+            if (rest[0] != '/' || snprintf(into, PATH_MAX, "%s", rest) >= PATH_MAX)
+                why = "a python_library, python_home or python_stdlib path must be absolute (and shorter)";
+        } else if (strcmp(key, "python_soname") == 0) {
+            if (rest[0] == '\0' || strchr(rest, '/') != NULL ||
+                snprintf(m->python_soname, sizeof m->python_soname, "%s", rest) >= (int)sizeof m->python_soname)
+                why = "python_soname must be a bare file name";
+        } else if (strcmp(key, "python_path") == 0) {
+            if (m->n_python_path >= MAX_PATHS || rest[0] != '/' ||
+                snprintf(m->python_path[m->n_python_path], PATH_MAX, "%s", rest) >= PATH_MAX)
+                why = "bad python_path (absolute, at most 8 of them)";
+            else
+                m->n_python_path++;
+        } else if (strcmp(key, "bundled") == 0) {
+            m->bundled = strcmp(rest, "1") == 0;
         } else if (strcmp(key, "time_vr") == 0) {
             have_time = sscanf(rest, "%u", &m->time_vr) == 1;
             if (!have_time) why = "bad time_vr";
@@ -490,10 +521,101 @@ __attribute__((destructor)) static void unload_backend(void) {
     pthread_mutex_unlock(&registry);
 }
 
-/* Loads the backend once (under the registry lock). Here is where this library would first load libpython with
-   RTLD_GLOBAL and set the Python module path for a host that does neither. Returns 0, or -1 with err set. */
+/* ---- the Python runtime: found and started here when the host has none ----------------------------------- */
+typedef int (*py_is_initialized)(void);
+typedef void (*py_initialize_ex)(int);
+typedef void (*py_set_home)(const wchar_t *);
+typedef wchar_t *(*py_decode_locale)(const char *, size_t *);
+typedef int (*py_run_string)(const char *);
+typedef void *(*py_save_thread)(void);
+
+static int is_dir(const char *path) {
+    struct stat st;
+    return path[0] != '\0' && stat(path, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+/* `path` as a Python expression that gives it back exactly, whatever it holds (quotes, backslashes, non-ASCII) */
+static void python_literal(const char *path, char *out, size_t size) {
+    size_t n = (size_t)snprintf(out, size, "bytes.fromhex('");
+    for (const unsigned char *c = (const unsigned char *)path; *c != '\0' && n + 3 < size; c++)
+        n += (size_t)snprintf(out + n, size - n, "%02x", *c);
+    snprintf(out + n, size - n, "').decode('utf-8', 'surrogateescape')");
+}
+
+/* Makes sure an interpreter can run the backend. A host with Python running (fmpy, a Python program) is left
+   alone. Otherwise the Python library is loaded with RTLD_GLOBAL (the one recorded at build time, else the same
+   version by its soname) unless the host has loaded it, and the interpreter is started here: its home as recorded
+   (unless PYTHONHOME is set), no signal handlers (the host's stay), the FMU's bundled packages first on sys.path
+   and then the site directories of the environment it was built in; then the main thread's hold on the
+   interpreter is released, so that pythonfmu's calls take it from any thread. Returns 0, or -1 with err set. */
+static int start_python(const model *m, const char *resources, char *err, size_t err_size) {
+    py_is_initialized is_initialized = (py_is_initialized)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_initialized != NULL && is_initialized()) return 0;
+    void *lib = RTLD_DEFAULT;
+    if (is_initialized == NULL) {
+        if (m->python_library[0] == '\0') return 0; /* a table without it: the host must provide Python */
+        lib = dlopen(m->python_library, RTLD_NOW | RTLD_GLOBAL);
+        char why[1024];
+        snprintf(why, sizeof why, "%s", lib == NULL ? dlerror() : "");
+        if (lib == NULL && m->python_soname[0] != '\0') lib = dlopen(m->python_soname, RTLD_NOW | RTLD_GLOBAL);
+        if (lib == NULL) {
+            snprintf(err, err_size, "cannot load the Python library this FMU was built with: %s (and no %s on the "
+                     "library path); the FMU needs that Python on this machine (sphfsi's fmu/README.md)", why,
+                     m->python_soname[0] ? m->python_soname : "soname");
+            return -1;
+        }
+        is_initialized = (py_is_initialized)dlsym(lib, "Py_IsInitialized");
+    }
+    py_initialize_ex initialize = (py_initialize_ex)dlsym(lib, "Py_InitializeEx");
+    py_set_home set_home = (py_set_home)dlsym(lib, "Py_SetPythonHome");
+    py_decode_locale decode = (py_decode_locale)dlsym(lib, "Py_DecodeLocale");
+    py_run_string run = (py_run_string)dlsym(lib, "PyRun_SimpleString");
+    py_save_thread save_thread = (py_save_thread)dlsym(lib, "PyEval_SaveThread");
+    if (is_initialized == NULL || initialize == NULL || run == NULL || save_thread == NULL || decode == NULL) {
+        snprintf(err, err_size, "the Python library %s lacks the functions to start an interpreter",
+                 m->python_library);
+        return -1;
+    }
+    if (getenv("PYTHONHOME") == NULL && is_dir(m->python_home) && set_home != NULL) {
+        /* a missing standard library would end the host's process inside Py_InitializeEx: refuse before */
+        if (!is_dir(m->python_stdlib)) {
+            snprintf(err, err_size, "the standard library of the Python this FMU was built with is not at %s "
+                     "(set PYTHONHOME to the prefix of a Python %s)", m->python_stdlib, m->python_soname);
+            return -1;
+        }
+        static wchar_t *home = NULL; /* Python keeps the pointer: it must outlive the interpreter */
+        if (home == NULL) home = decode(m->python_home, NULL);
+        if (home != NULL) set_home(home);
+    }
+    initialize(0);
+    /* sys.path: the bundle first, then the build environment's site directories (with their .pth files: an
+       editable install is found too) */
+    static char code[MAX_PATHS * PATH_MAX * 2 + 8192], literal[PATH_MAX * 2 + 64]; /* under the registry lock */
+    size_t n = (size_t)snprintf(code, sizeof code, "import site, sys\n");
+    char bundle[PATH_MAX * 2];
+    snprintf(bundle, sizeof bundle, "%s/%s", resources, BUNDLE_DIR);
+    if (m->bundled && is_dir(bundle)) {
+        python_literal(bundle, literal, sizeof literal);
+        n += (size_t)snprintf(code + n, sizeof code - n, "sys.path.insert(0, %s)\n", literal);
+    }
+    for (int i = 0; i < m->n_python_path && n < sizeof code; i++) {
+        python_literal(m->python_path[i], literal, sizeof literal);
+        n += (size_t)snprintf(code + n, sizeof code - n, "site.addsitedir(%s)\n", literal);
+    }
+    int failed = n >= sizeof code ? -1 : run(code);
+    save_thread();
+    if (failed) {
+        snprintf(err, err_size, "the FMU's Python could not set its module path (sys.path)");
+        return -1;
+    }
+    return 0;
+}
+
+/* Loads the backend once (under the registry lock), after making sure it has an interpreter (start_python).
+   Returns 0, or -1 with err set. */
 static int load_backend(const model *m, const char *resources, char *err, size_t err_size) {
     if (backend.handle != NULL) return 0;
+    if (start_python(m, resources, err, err_size) != 0) return -1;
     char candidates[2][PATH_MAX * 2];
     snprintf(candidates[0], sizeof candidates[0], "%s/%s", own_dir, m->backend);
     snprintf(candidates[1], sizeof candidates[1], "%s/../binaries/linux64/%s", resources, m->backend);

@@ -463,21 +463,24 @@ def c_host(tmp_path_factory):
                           tmp_path_factory.mktemp("c_host") / "fmu_host")
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["dlopen", "LD_PRELOAD"])
+def _c_host_args(binary, resources, md, libpython="-"):
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return [libpython, str(binary), resources, md.guid, repr(STEP), str(STEPS), str(vr["tip_x"]), str(vr["tip_y"])]
+
+
+@pytest.fixture(scope="module", params=["alone", "dlopen", "LD_PRELOAD"])
 def c_host_run(request, c_host, built, tmp_path_factory):
-    """The C host, a program that knows nothing of Python, loads the FMU's binary with dlopen and runs
+    """The C host, a program that knows nothing of Python, loads the FMU's binary with dlopen (RTLD_LOCAL) and runs
     fmi2Instantiate, SetupExperiment, a refused early doStep, Enter/ExitInitializationMode, DoStep and GetReal.
-    What the host needs: the shared libpython loaded globally (by the host, or LD_PRELOAD) and the environment's
-    site-packages on PYTHONPATH. Returns the finished process."""
-    preload = request.param
+    "alone": under `env -i` (no LD_PRELOAD, no PYTHONPATH, no PATH), the host loading nothing else: the FMU finds
+    and starts its Python by itself. "dlopen" / "LD_PRELOAD": a host that has loaded libpython itself, with the
+    environment's site-packages on PYTHONPATH, as before the FMU could. Returns the finished process."""
     exe, libpython = c_host
     tmp_path = tmp_path_factory.mktemp("c_host_run")
     binary, resources, md = extracted(built["plate"], tmp_path / "plate")
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    args = [str(exe), "-" if preload else str(libpython), str(binary), resources, md.guid,
-            repr(STEP), str(STEPS), str(vr["tip_x"]), str(vr["tip_y"])]
-    run = subprocess.run(args, capture_output=True, text=True, env=host_environment(libpython if preload else None),
-                         cwd=tmp_path, timeout=120)
+    args = [str(exe)] + _c_host_args(binary, resources, md, str(libpython) if request.param == "dlopen" else "-")
+    env = {} if request.param == "alone" else host_environment(libpython if request.param == "LD_PRELOAD" else None)
+    run = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     return run
 
@@ -495,6 +498,77 @@ def test_c_host_gets_the_in_process_tip_history(c_host_run, plate_reference):
     assert data.shape == (STEPS + 1, 3)
     np.testing.assert_allclose(data[:, 0], np.arange(STEPS + 1) * STEP, rtol=0, atol=1e-15)
     np.testing.assert_allclose(data[:, 1:], plate_reference, rtol=1e-12, atol=1e-15)
+
+
+def _host_history(stdout: str, columns: int) -> np.ndarray:
+    lines = stdout.split("\n")
+    assert lines[-2] == "done", stdout
+    data = np.array([[float(x) for x in line.split()] for line in lines if line and line[0].isdigit()])
+    assert data.shape == (STEPS + 1, 1 + columns)
+    np.testing.assert_allclose(data[:, 0], np.arange(STEPS + 1) * STEP, rtol=0, atol=1e-15)
+    return data[:, 1:]
+
+
+def test_two_fmus_of_two_cases_in_one_host_without_python_each_give_their_in_process_history(c_host, built,
+                                                                                              plate_reference,
+                                                                                              tmp_path):
+    exe, _ = c_host
+    plate = extracted(built["plate"], tmp_path / "plate")
+    damped = extracted(built["damped"], tmp_path / "damped")
+    second = _c_host_args(*damped)[1:4] + _c_host_args(*damped)[6:]   # BINARY URI GUID VR...
+    run = subprocess.run([str(exe)] + _c_host_args(*plate) + ["+"] + second, capture_output=True, text=True, env={},
+                         cwd=tmp_path, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    history = _host_history(run.stdout, 4)
+    np.testing.assert_allclose(history[:, :2], plate_reference, rtol=1e-12, atol=1e-15)
+    damped_reference = reference(PLATE_SET + ["solid.damping=20.0"])[0]
+    np.testing.assert_allclose(history[:, 2:], damped_reference, rtol=1e-12, atol=1e-15)
+    assert np.abs(history[:, 2:] - history[:, :2]).max() > 1e-9   # two different solids, not one twice
+
+
+@pytest.fixture(scope="module")
+def bundled(tmp_path_factory):
+    """The plate's FMU built with --bundle through the command line: (its path, the command's output)."""
+    out = tmp_path_factory.mktemp("bundled") / "plate_bundled.fmu"
+    cmd = [sys.executable, "-m", "sphfsi", "fmu", "build", str(PLATE), "-o", str(out), "--bundle"]
+    for s in PLATE_SET:
+        cmd += ["--set", s]
+    made = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert made.returncode == 0, made.stderr
+    return out, made.stdout
+
+
+def test_a_bundled_fmu_carries_its_packages_and_says_its_size(bundled):
+    import zipfile
+    path, said = bundled
+    names = zipfile.ZipFile(path).namelist()
+    for package in ("sphfsi/solid_service/solver.py", "numpy/__init__.py", "numba/__init__.py",
+                    "pythonfmu/fmi2slave.py", "pydantic/__init__.py"):
+        assert f"resources/site-packages/{package}" in names
+    assert not [n for n in names if "site-packages/sphfsi/fluid_service" in n]   # only what the solid imports
+    size = path.stat().st_size / 1e6
+    assert f"{size:.1f} MB" in said and "bundled" in said
+    assert 20 < size < 400
+
+
+def test_a_bundled_fmu_passes_fmpy_validation(bundled):
+    assert validate_fmu(str(bundled[0])) == []
+
+
+def test_a_bundled_fmu_runs_in_a_host_without_python_from_its_own_packages(bundled, c_host, plate_reference,
+                                                                           tmp_path):
+    exe, _ = c_host
+    binary, resources, md = extracted(bundled[0], tmp_path / "plate")
+    table = (tmp_path / "plate" / "resources" / "fmi2_guard.txt").read_text()
+    assert "bundled 1" in table and "python_path" not in table   # nothing from this environment's site-packages
+    run = subprocess.run([str(exe)] + _c_host_args(binary, resources, md), capture_output=True, text=True, env={},
+                         cwd=tmp_path, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    np.testing.assert_allclose(_host_history(run.stdout, 2), plate_reference, rtol=1e-12, atol=1e-15)
+    base = subprocess.run([str(Path(sys.base_prefix) / "bin" / "python3"), "-c", "import numpy"],
+                          capture_output=True, env={})
+    if base.returncode == 0:
+        pytest.skip("the base Python has numpy itself: the run does not show that the bundle's was used")
 
 
 # ------------------------------------------------------------------------- the coupler's adapter (FmuParticipant)

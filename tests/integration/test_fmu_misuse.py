@@ -124,14 +124,35 @@ def test_a_parameter_the_case_rejects_is_an_error_of_exit_initialisation(runs):
     assert "cannot build the solid: parameters" in runs["bad_parameter"].stderr
 
 
-def test_a_host_without_libpython_gets_a_failed_instantiation_naming_it(plate, tmp_path):
+def test_an_fmu_whose_python_is_gone_fails_instantiation_naming_the_library(plate, tmp_path):
+    """A host without Python, and the Python the FMU was built with not on this machine (its table points
+    elsewhere): fmi2Instantiate returns NULL with a message naming the library, instead of a crash."""
     exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
     binary, resources, md = extracted(plate, tmp_path / "plate")
+    table = tmp_path / "plate" / "resources" / "fmi2_guard.txt"
+    lines = [("python_library /nowhere/libpython3.11.so.1.0" if line.startswith("python_library ") else
+              "python_soname libpython-not-installed.so.1" if line.startswith("python_soname ") else line)
+             for line in table.read_text().splitlines()]
+    table.write_text("\n".join(lines) + "\n")
     run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
-                         text=True, env=host_environment(), timeout=60)
+                         text=True, env={}, timeout=60)
     assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr   # the host's dlopen of the FMU worked
-    assert "undefined symbol" in run.stderr and "the Python C API is missing: the host must load libpython" in \
-        run.stderr
+    assert "cannot load the Python library this FMU was built with: /nowhere/libpython3.11.so.1.0" in run.stderr
+    assert "libpython-not-installed.so.1" in run.stderr
+
+
+def test_an_fmu_whose_standard_library_is_gone_is_refused_before_python_starts(plate, tmp_path):
+    """A missing standard library would end the host's process inside the interpreter's start: refused first."""
+    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
+    binary, resources, md = extracted(plate, tmp_path / "plate")
+    table = tmp_path / "plate" / "resources" / "fmi2_guard.txt"
+    lines = ["python_stdlib /nowhere/lib/python3.11" if line.startswith("python_stdlib ") else line
+             for line in table.read_text().splitlines()]
+    table.write_text("\n".join(lines) + "\n")
+    run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
+                         text=True, env={}, timeout=60)
+    assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr
+    assert "the standard library of the Python this FMU was built with is not at /nowhere/lib/python3.11" in run.stderr
 
 
 # ------------------------------------------------------------------------------------------ from fmpy, in process
