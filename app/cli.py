@@ -28,6 +28,7 @@ from sphfsi.core.output.lock import RunLock
 from sphfsi.core.protocol.contract import KINDS
 from sphfsi.core.protocol.service import add_serve_arguments, add_threads_argument
 
+from .api import usable_out_dir
 from .participants import SOLIDS, TRANSPORTS, in_process
 
 EXIT_BAD_INPUT = 2
@@ -122,7 +123,7 @@ def _parser() -> argparse.ArgumentParser:
                            help="override a case key before packaging (repeatable)")
     fmu_build.add_argument("--bundle", action="store_true",
                            help="carry the Python packages the solid imports inside the FMU, so that it runs on "
-                                "another machine with the same OS and Python (about 130 MB packed)")
+                                "another machine with the same OS and Python (the plate's: 112 MB)")
     for command in (run, study, check, fmu_build):
         command.add_argument("--fidelity", choices=FIDELITIES, default=None,
                              help="the case's named settings: draft, standard (the case as written) or fine, each "
@@ -226,21 +227,6 @@ def _print_models(case, participants, infos) -> None:
 _LIMITS = {"dt_max": "dt_max cap", "cfl": "CFL limit", "viscous": "viscous limit", "force": "force limit"}
 
 
-def usable_out_dir(out: Path, what: str) -> Path:
-    """The output directory, or a CaseError saying why it cannot be one; checked before anything is run, and
-    without creating it (bad input writes nothing)."""
-    if out.exists() and not out.is_dir():
-        raise CaseError(f"{what} {out}: is a file, not a directory")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise CaseError(f"{what} {out}: cannot be created, {parent} is a file")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise CaseError(f"{what} {out}: {parent} is not writable")
-    return out
-
-
 def _endpoints(connect: list[str]) -> dict:
     endpoints = {}
     for item in connect:
@@ -253,20 +239,13 @@ def _endpoints(connect: list[str]) -> dict:
 
 
 def cmd_run(args) -> int:
-    from .runner import run_case
+    from .api import LoadedCase, run
     case, raw = load_case(args.case, args.overrides)
-    out = usable_out_dir(Path(args.out or Path("runs") / case.case.name), "--out")
-    endpoints = _endpoints(args.connect)
-    from .sanity import check_run, describe as describe_size
-    size = check_run(case, args.case, args.transport, endpoints, args.solid, out)   # before anything is written
-    if not args.quiet:
-        # on stdout, as the summary at the end: stderr holds only progress, warnings and the one-line errors
-        print(f"estimate: {'; '.join(f'{what} {line}' for what, line in describe_size(size))}", flush=True)
-    with RunLock.acquire(out, overwrite=args.overwrite):
-        summary = run_case(case, raw, args.case, out, quiet=args.quiet, transport=args.transport,
-                           endpoints=endpoints, solid=args.solid, curve=args.curve,
-                           restart_failed=_restarts(args))
-        return _finished(case, out, summary)
+    out = usable_out_dir(Path(args.out or Path("runs") / case.case.name), "--out")   # named as the option
+    run(LoadedCase(case, raw, args.case, tuple(args.overrides)), out, transport=args.transport, solid=args.solid,
+        overwrite=args.overwrite, quiet=args.quiet, endpoints=_endpoints(args.connect), curve=args.curve,
+        restart_failed=_restarts(args), summary=True)
+    return 0
 
 
 def _restarts(args) -> int:
@@ -277,16 +256,8 @@ def _restarts(args) -> int:
 
 def _finished(case, out: Path, summary: dict) -> int:
     """After a run to its end: the comparison with the case's reference, the plots, what was done."""
-    from sphfsi.core.output import read_probes
-    from sphfsi.validation.registry import summary_line, write_validation
-    columns, data = read_probes(out)
-    result = write_validation(out, case, columns, data)
-    files = _plot(out)
-    print(f"finished '{case.case.name}': {summary['steps']} steps in {summary['wall_time']:.1f} s; output in {out}")
-    if result:
-        print(f"  {summary_line(result)}")
-    for f in files:
-        print(f"  plot: {f}")
+    from .api import finish
+    finish(case, out, summary)
     return 0
 
 

@@ -9,7 +9,8 @@ downwards (docs/architecture.md):
     sphfsi.fmu             the solid as an FMI 2.0 co-simulation FMU
     sphfsi.coupler         coupling schemes, accelerations, and the transports that reach participants
     sphfsi.validation      comparisons with reference data, their plots and the data
-    sphfsi.app             the command line and the case runner (`python -m sphfsi`)
+    sphfsi.app             the command line and the case runner (`python -m sphfsi`), and the Python API:
+                           sphfsi.load_case, sphfsi.run, sphfsi.open_run (sphfsi.app.api)
 """
 import os
 import pkgutil
@@ -52,3 +53,18 @@ def _tbb_threading_layer() -> None:
 
 
 _tbb_threading_layer()
+
+
+# The Python API (sphfsi.app.api), loaded when first asked for: a service process imports this package too and
+# needs none of it.
+_API = {"load_case": "sphfsi.app.api", "run": "sphfsi.app.api", "open_run": "sphfsi.app.api",
+        "LoadedCase": "sphfsi.app.api", "Run": "sphfsi.app.api", "CaseError": "sphfsi.core.case",
+        "RunFailed": "sphfsi.app.runner", "ParticipantLost": "sphfsi.app.runner"}
+__all__ = sorted(_API)
+
+
+def __getattr__(name):
+    if name in _API:
+        import importlib
+        return getattr(importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'sphfsi' has no attribute {name!r}")
