@@ -108,3 +108,10 @@ def test_bad_input_is_a_case_error_naming_it(tmp_path, call, message):
 def test_a_run_over_an_earlier_one_needs_overwrite(plate_run):
     with pytest.raises(sphfsi.CaseError, match="overwrite"):
         sphfsi.run(sphfsi.load_case(PLATE, SMALL), out=plate_run.dir, transport="inprocess")
+
+
+def test_a_run_over_zeromq_services_gives_the_in_process_probes(plate_run, tmp_path):
+    over_services = sphfsi.run(sphfsi.load_case(PLATE, SMALL), out=tmp_path / "zmq", transport="zmq", plots=False)
+    assert over_services.info["transport"] == "zmq"
+    for column, values in plate_run.probes.items():
+        np.testing.assert_array_equal(values, over_services.probes[column])
