@@ -146,6 +146,15 @@ def _level(parts_data, parts_indices, parts_indptr, nz_start, ptr_start, k):
 
 
 @nb.njit(cache=True)
+def _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, a_indices, a_indptr, a_nz, a_ptr):
+    """Level lv's matrix, unknowns and right-hand side: level 0's are the solve's own (A0, z, b0)."""
+    if lv == 0:
+        return a0_data, a0_indices, a0_indptr, z, b0
+    ad, ai, ap = _level(a_data, a_indices, a_indptr, a_nz, a_ptr, lv - 1)
+    return ad, ai, ap, xs[offsets[lv]:offsets[lv + 1]], bs[offsets[lv]:offsets[lv + 1]]
+
+
+@nb.njit(cache=True)
 def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
             a_data, a_indices, a_indptr, a_nz, a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr,
             r_data, r_indices, r_indptr, r_nz, r_ptr, coarse_inverse):
@@ -161,12 +170,8 @@ def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
         return
     # down: smooth from zero, restrict the residual
     for lv in range(levels - 1):
-        if lv == 0:
-            ad, ai, ap = a0_data, a0_indices, a0_indptr
-            x, b = z, b0
-        else:
-            ad, ai, ap = _level(a_data, a_indices, a_indptr, a_nz, a_ptr, lv - 1)
-            x, b = xs[offsets[lv]:offsets[lv + 1]], bs[offsets[lv]:offsets[lv + 1]]
+        ad, ai, ap, x, b = _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, a_indices,
+                                   a_indptr, a_nz, a_ptr)
         x[:] = 0.0
         _gauss_seidel(ad, ai, ap, x, b, True)
         r = rs[offsets[lv]:offsets[lv + 1]]
@@ -184,12 +189,8 @@ def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
         xc[i] = s
     # up: interpolate the correction, smooth backwards
     for lv in range(levels - 2, -1, -1):
-        if lv == 0:
-            ad, ai, ap = a0_data, a0_indices, a0_indptr
-            x, b = z, b0
-        else:
-            ad, ai, ap = _level(a_data, a_indices, a_indptr, a_nz, a_ptr, lv - 1)
-            x, b = xs[offsets[lv]:offsets[lv + 1]], bs[offsets[lv]:offsets[lv + 1]]
+        ad, ai, ap, x, b = _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, a_indices,
+                                   a_indptr, a_nz, a_ptr)
         pd, pi, pp = _level(p_data, p_indices, p_indptr, p_nz, p_ptr, lv)
         correction = rs[offsets[lv]:offsets[lv + 1]]   # the residual is spent: reuse its room
         _matvec(pd, pi, pp, xs[offsets[lv + 1]:offsets[lv + 2]], correction)
