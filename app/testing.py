@@ -35,9 +35,14 @@ from pathlib import Path
 import numpy as np
 
 from sphfsi.core.case import CaseError
-from sphfsi.core.protocol.contract import KINDS
+from sphfsi.core.protocol.contract import KINDS, ParticipantFailure
+from sphfsi.coupler.remote import RemoteError
 
 from .api import LoadedCase, Run, load_case, open_run
+
+# What a client's call raises when the service refuses it (its `code` names why: not_initialised, bad_message,
+# out_of_order, ...); a participant that fails (goes unstable) raises ParticipantFailure; bad values, CaseError.
+ServiceError = RemoteError
 
 
 class ServiceClient:
@@ -52,8 +57,13 @@ class ServiceClient:
         self.endpoint = remote.endpoint
         self.pid = handle.process.pid
         self.info = info
-        # what the service offers (its handshake), but initialise: the client is initialised once, by service()
+        # what the service offers (its handshake); initialise is the method below, which keeps its answer
         self.operations = tuple(op for op in remote.capabilities if op != "initialise")
+
+    def initialise(self) -> dict:
+        """Build the participant from the case (again: a fresh start); its answer is kept as `info`."""
+        self.info = self._remote.initialise()
+        return self.info
 
     def __getattr__(self, name):
         if name in object.__getattribute__(self, "operations"):
@@ -77,8 +87,8 @@ def _loaded(case, overrides) -> LoadedCase:
 def service(kind: str, case, overrides=None, *, initialise: bool = True, start_timeout: float = 60.0,
             timeout: float = 60.0, log=None):
     """A `kind` ("solid" or "fluid") service for `case` (module docstring), yielded as a ServiceClient,
-    initialised (built from the case) unless `initialise` is False (a client for the handshake and for testing
-    calls in the wrong order); shut down when the block ends, however it ends. `log`: a file for the service's
+    initialised (built from the case) unless `initialise` is False (then `client.initialise()` does it: for
+    testing what a call before it gets); shut down when the block ends, however it ends. `log`: a file for the service's
     own output (default: inherited)."""
     from sphfsi.coupler.launcher import ServiceGroup
     if kind not in KINDS:
@@ -322,6 +332,6 @@ def assert_probes_close(run, column: str, reference, tolerance: float, **options
     return result
 
 
-__all__ = ["service", "solid_service", "fluid_service", "ServiceClient", "GivenLoads", "PrescribedMotion",
+__all__ = ["service", "solid_service", "fluid_service", "ServiceClient", "ServiceError", "ParticipantFailure", "GivenLoads", "PrescribedMotion",
            "interface_positions", "drive_solid", "drive_fluid", "Trace", "compare_probes", "assert_probes_close",
            "ProbeComparison"]

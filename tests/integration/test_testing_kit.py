@@ -41,6 +41,18 @@ def test_a_client_offers_its_sides_operations_only():
             solid.time_step()
 
 
+def test_a_client_started_uninitialised_gets_the_services_refusal_then_initialises():
+    from sphfsi.testing import ServiceError
+    with solid_service(PLATE, {"numerics.dx": 0.005}, initialise=False) as solid:
+        assert solid.info is None
+        with pytest.raises(ServiceError, match="the solid participant is not initialised") as refused:
+            solid.advance(1e-4)
+        assert refused.value.code == "not_initialised"
+        assert solid.initialise()["kind"] == "solid" and solid.info["kind"] == "solid"
+        solid.advance(1e-4)
+        assert solid.probe_values()[1] != 0.0
+
+
 def test_a_service_for_a_participant_the_case_lacks_is_refused_before_starting():
     with pytest.raises(sphfsi.CaseError, match="the case has no \\[solid\\] section"):
         with solid_service(DAM):
