@@ -101,24 +101,50 @@ def _work(offsets):
     return np.zeros(total), np.zeros(total), np.zeros(total)
 
 
+# Rows from which a product or residual runs on numba's threads: each row's sum is the same whichever thread forms
+# it, so the result does not depend on the thread count; below this a parallel loop's start costs more than it
+# saves (the coarse levels)
+PARALLEL_ROWS = 2000
+
+
+@nb.njit(cache=True, inline="always")
+def _row_dot(data, indices, indptr, x, i):
+    s = 0.0
+    for jj in range(indptr[i], indptr[i + 1]):
+        s += data[jj] * x[indices[jj]]
+    return s
+
+
+@nb.njit(cache=True, parallel=True)
+def _matvec_threads(data, indices, indptr, x, y):
+    for i in nb.prange(len(indptr) - 1):
+        y[i] = _row_dot(data, indices, indptr, x, i)
+
+
 @nb.njit(cache=True)
 def _matvec(data, indices, indptr, x, y):
     """y = A x (scipy's csr_matvec order)."""
+    if len(indptr) - 1 >= PARALLEL_ROWS:
+        _matvec_threads(data, indices, indptr, x, y)
+        return
     for i in range(len(indptr) - 1):
-        s = 0.0
-        for jj in range(indptr[i], indptr[i + 1]):
-            s += data[jj] * x[indices[jj]]
-        y[i] = s
+        y[i] = _row_dot(data, indices, indptr, x, i)
+
+
+@nb.njit(cache=True, parallel=True)
+def _residual_threads(data, indices, indptr, x, b, r):
+    for i in nb.prange(len(indptr) - 1):
+        r[i] = b[i] - _row_dot(data, indices, indptr, x, i)
 
 
 @nb.njit(cache=True)
 def _residual(data, indices, indptr, x, b, r):
     """r = b - A x, the product formed first as pyamg's `b - A @ x` does."""
+    if len(indptr) - 1 >= PARALLEL_ROWS:
+        _residual_threads(data, indices, indptr, x, b, r)
+        return
     for i in range(len(indptr) - 1):
-        s = 0.0
-        for jj in range(indptr[i], indptr[i + 1]):
-            s += data[jj] * x[indices[jj]]
-        r[i] = b[i] - s
+        r[i] = b[i] - _row_dot(data, indices, indptr, x, i)
 
 
 @nb.njit(cache=True)

@@ -311,3 +311,23 @@ def test_an_empty_row_and_column_of_the_coarsest_level_is_left_out_as_superlu_wo
     inverse = multigrid.dense_inverse(M)
     assert np.allclose(inverse[:2, :2] @ M.toarray()[:2, :2], np.eye(2))
     assert not inverse[2].any() and not inverse[:, 2].any()
+
+
+def test_the_compiled_solve_gives_the_same_bits_on_one_thread_and_two():
+    import numba
+    from sphfsi.fluid_service import multigrid
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one thread only on this machine")
+    A, b = _larger_nonsymmetric(n_side=80, seed=6)   # 6400 rows: above multigrid.PARALLEL_ROWS
+    assert A.shape[0] >= multigrid.PARALLEL_ROWS
+    flat = multigrid.FlatHierarchy.from_pyamg(_rs_hierarchy(A))
+    before = numba.get_num_threads()
+    try:
+        results = []
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            results.append(multigrid.amg_bicgstab(A, b, np.zeros_like(b), 1e-10 * np.linalg.norm(b), 100, flat))
+    finally:
+        numba.set_num_threads(before)
+    (x1, it1, _), (x2, it2, _) = results
+    assert it1 == it2 and np.array_equal(x1, x2)
