@@ -157,10 +157,10 @@ def check_anchored(A, search_groups: bool = True):
 # 4 418 rows 7 -> 6 BiCGSTAB iterations, 20.5 -> 13.4 ms; 15 000 rows 8 -> 7, 77.8 -> 50.9 ms. Jacobi (11 and 14
 # iterations), PMIS coarsening (9, 12) and a strength threshold of 0.5 (6 iterations, more levels) were slower.
 RS_PRESMOOTHER = ("gauss_seidel", {"sweep": "forward"})
+RS_POSTSMOOTHER = ("gauss_seidel", {"sweep": "backward"})
 # the compiled solve applies the coarsest level's dense inverse; pyamg stops coarsening at 500 rows, so this is
 # only passed when it runs out of levels
 COARSE_DENSE_LIMIT = 2000
-RS_POSTSMOOTHER = ("gauss_seidel", {"sweep": "backward"})
 
 
 class PressureSolver:
@@ -337,7 +337,9 @@ class PressureSolver:
     def _preconditioner(self, A):
         n = A.shape[0]
         if self.method == "amg":
-            return self._amg(A).aspreconditioner(cycle="V")
+            ml = self._amg(A)
+            # the compiled solve applies the kept hierarchy itself (_compiled); pyamg's operator otherwise
+            return None if self._flat is not None else ml.aspreconditioner(cycle="V")
         try:
             ilu = spla.spilu(A.tocsc(), drop_tol=self.ilu_drop_tol, fill_factor=self.ilu_fill_factor)
         except RuntimeError as e:
@@ -349,7 +351,7 @@ class PressureSolver:
         M = self._preconditioner(A)
         t1 = time.perf_counter()
         x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
-        if self.method == "amg" and self._flat is not None:
+        if M is None:   # AMG through multigrid.py
             x, count = self._compiled(A, b, x, bnorm)
             self._counted(count)
             return x, count, t1 - t0, time.perf_counter() - t1
