@@ -186,8 +186,15 @@ class Run:
     @property
     def info(self) -> dict:
         """run.json as a dict (status, case, wall_time, coupling_summary, transport_costs, ...)."""
-        with open(self.dir / RUN_JSON, encoding="utf-8") as fh:
-            return json.load(fh)
+        path = self.dir / RUN_JSON
+        try:
+            with open(path, encoding="utf-8") as fh:
+                info = json.load(fh)
+        except (OSError, ValueError) as e:   # unreadable, not UTF-8, not JSON
+            raise CaseError(f"{path}: cannot be read as a run's run.json: {e}") from None
+        if not isinstance(info, dict):
+            raise CaseError(f"{path}: not a run's run.json (a JSON {type(info).__name__}, not an object)")
+        return info
 
     @property
     def status(self) -> str:
@@ -203,7 +210,10 @@ class Run:
         """probes.csv as {column: array}, "t" first; empty for a run without probes."""
         if not (self.dir / PROBES_CSV).is_file():
             return {}
-        columns, data = read_probes(self.dir)
+        try:
+            columns, data = read_probes(self.dir)
+        except ValueError as e:   # its message names the file and the line
+            raise CaseError(str(e)) from None
         return {c: data[:, k].copy() for k, c in enumerate(columns)}
 
     @property
@@ -213,8 +223,11 @@ class Run:
         path = self.dir / VALIDATION_JSON
         if not path.is_file():
             return None
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+        try:
+            with open(path, encoding="utf-8") as fh:
+                return json.load(fh)
+        except (OSError, ValueError) as e:
+            raise CaseError(f"{path}: cannot be read: {e}") from None
 
     def steps(self, kind: str) -> dict[str, np.ndarray]:
         """steps_<kind>.csv (kind "fluid", "coupling", ...) as {column: array}."""

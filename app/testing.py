@@ -226,8 +226,12 @@ def drive_fluid(fluid, motion: PrescribedMotion, until: float, window: float | N
     columns = fluid.probe_columns()
     times, loads, rows = [], [], []
     t = start
+    if window is not None and not (np.isfinite(window) and window > 0):
+        raise ValueError(f"window {window!r} must be positive and finite (or None: the fluid's own step)")
     while t < until * (1 - 1e-12):
         step = fluid.time_step() if window is None else window
+        if not (np.isfinite(step) and step > 0):
+            raise ValueError(f"the fluid's time step at t = {t:g} s is {step!r}: it cannot be driven on")
         t_next = min(t + step, until)
         fluid.set_interface_kinematics(*motion.at(t))
         fluid.advance(t_next)
@@ -297,6 +301,8 @@ def compare_probes(run, column: str, reference, tolerance: float, *, relative: b
     """`run` (a Run, a run directory, a Trace or {column: array} with "t") column `column` interpolated onto the
     reference's times (within the run's span and `t_range`), against the reference (t, values): arrays or a CSV
     file of two columns (a header line is skipped)."""
+    if not (isinstance(tolerance, (int, float)) and np.isfinite(tolerance) and tolerance >= 0):
+        raise CaseError(f"tolerance {tolerance!r}: a finite number >= 0")
     if isinstance(run, Trace):
         probes = {"t": run.t, **run.probes}
     elif isinstance(run, dict):

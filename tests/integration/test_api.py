@@ -115,3 +115,22 @@ def test_a_run_over_zeromq_services_gives_the_in_process_probes(plate_run, tmp_p
     assert over_services.info["transport"] == "zmq"
     for column, values in plate_run.probes.items():
         np.testing.assert_array_equal(values, over_services.probes[column])
+
+
+@pytest.mark.parametrize("content, message", [(b"{not json", "cannot be read as a run's run.json"),
+                                              (b"\xff\xfe", "cannot be read as a run's run.json"),
+                                              (b"[1, 2]", "a JSON list, not an object")])
+def test_a_damaged_run_json_is_named(tmp_path, content, message):
+    (tmp_path / "run.json").write_bytes(content)
+    with pytest.raises(sphfsi.CaseError, match=message):
+        sphfsi.open_run(tmp_path).status
+
+
+def test_a_damaged_probe_table_is_named_with_its_line(plate_run, tmp_path):
+    import shutil
+    copy = tmp_path / "copy"
+    shutil.copytree(plate_run.dir, copy)
+    with open(copy / "probes.csv", "a") as fh:
+        fh.write("0.5,1.0\n")   # two values for three columns
+    with pytest.raises(sphfsi.CaseError, match=r"probes.csv:\d+: 2 values for 3 columns"):
+        sphfsi.open_run(copy).probes

@@ -122,3 +122,23 @@ def test_a_bad_reference_is_named(tmp_path, reference, message):
         compare_probes(trace, "y", reference, tolerance=1.0)
     with pytest.raises(sphfsi.CaseError, match="probe 'z': not in this run \\(its columns: y\\)"):
         compare_probes(trace, "z", (np.array([0.0]), np.array([0.0])), tolerance=1.0)
+
+
+def test_a_bad_tolerance_or_window_is_refused():
+    trace = Trace(np.array([0.0, 1.0]), {"y": np.array([0.0, 1.0])})
+    for bad in (-1.0, float("nan"), "0.1"):
+        with pytest.raises(sphfsi.CaseError, match="a finite number >= 0"):
+            compare_probes(trace, "y", (np.array([0.5]), np.array([0.5])), tolerance=bad)
+
+    class Stuck:   # a fluid whose stable step has collapsed: driving it must stop, not spin
+        def probe_columns(self):
+            return []
+
+        def time_step(self):
+            return 0.0
+
+    from sphfsi.testing import drive_fluid
+    with pytest.raises(ValueError, match="the fluid's time step at t = 0 s is 0.0"):
+        drive_fluid(Stuck(), PrescribedMotion.rigid(np.zeros((1, 2))), until=1.0)
+    with pytest.raises(ValueError, match="window -1"):
+        drive_fluid(Stuck(), PrescribedMotion.rigid(np.zeros((1, 2))), until=1.0, window=-1)
