@@ -138,18 +138,20 @@ def build_case_fmu(case, raw: dict, source: str, out_path, bundle: bool = False)
 
 
 def python_runtime(bundled: bool) -> list[str]:
-    """The guard table's lines on the Python that builds the FMU, for a host that has none (fmi2_guard.c,
-    start_python): its shared library (absolute, and its soname for the same Python installed elsewhere), its
-    prefix and standard library, and the site directories of this environment (not for a bundled FMU, which
-    carries its packages); none for a Python without a shared library (such a host cannot embed it)."""
+    """The guard table's lines on the Python that builds the FMU: its version (a host running another is refused:
+    the backend uses this one's C API), and for a host that has none (fmi2_guard.c, start_python) its shared
+    library (absolute, and its soname for the same Python installed elsewhere), its prefix and standard library,
+    and the site directories of this environment (not for a bundled FMU, which carries its packages); only the
+    version for a Python without a shared library (a host without Python cannot embed it)."""
+    version = [f"python_version {sys.version_info.major}.{sys.version_info.minor}"]   # checked in every host
     if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return []
+        return version
     soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
     library = Path(sysconfig.get_config_var("LIBDIR")) / soname
     if not library.is_file():
-        return []
-    lines = [f"python_library {library.resolve()}", f"python_soname {soname}", f"python_home {sys.base_prefix}",
-             f"python_stdlib {sysconfig.get_paths()['stdlib']}"]
+        return version
+    lines = version + [f"python_library {library.resolve()}", f"python_soname {soname}",
+                       f"python_home {sys.base_prefix}", f"python_stdlib {sysconfig.get_paths()['stdlib']}"]
     if bundled:
         return lines + ["bundled 1"]
     sites = dict.fromkeys([SITE_PACKAGES, sysconfig.get_paths()["platlib"]])

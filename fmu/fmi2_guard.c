@@ -189,6 +189,7 @@ typedef struct {
     /* the Python this FMU was built with (python_runtime below); empty: the host provides it */
     char python_library[PATH_MAX];   /* its shared library, absolute */
     char python_soname[64];          /* its soname, for the same Python installed elsewhere */
+    char python_version[16];         /* its "major.minor": the backend is built against that C API */
     char python_home[PATH_MAX];      /* its prefix (PYTHONHOME) */
     char python_stdlib[PATH_MAX];    /* its standard library: checked before the interpreter starts */
     char python_path[MAX_PATHS][PATH_MAX];   /* site directories added to sys.path (the build's environment) */
@@ -252,6 +253,10 @@ static model *read_model(const char *path, char *err, size_t err_size) {
                        : strcmp(key, "python_home") == 0 ? m->python_home : m->python_stdlib;
             if (rest[0] != '/' || snprintf(into, PATH_MAX, "%s", rest) >= PATH_MAX)
                 why = "a python_library, python_home or python_stdlib path must be absolute (and shorter)";
+        } else if (strcmp(key, "python_version") == 0) {
+            if (rest[0] == '\0' || strchr(rest, ' ') != NULL ||
+                snprintf(m->python_version, sizeof m->python_version, "%s", rest) >= (int)sizeof m->python_version)
+                why = "bad python_version (major.minor)";
         } else if (strcmp(key, "python_soname") == 0) {
             if (rest[0] == '\0' || strchr(rest, '/') != NULL ||
                 snprintf(m->python_soname, sizeof m->python_soname, "%s", rest) >= (int)sizeof m->python_soname)
@@ -528,6 +533,24 @@ typedef void (*py_set_home)(const wchar_t *);
 typedef wchar_t *(*py_decode_locale)(const char *, size_t *);
 typedef int (*py_run_string)(const char *);
 typedef void *(*py_save_thread)(void);
+typedef const char *(*py_get_version)(void);
+
+/* The Python in the process (lib: its handle, or RTLD_DEFAULT) is the version the FMU was built for: pythonfmu's
+   wrapper uses that version's C API, and another's would crash the host. 0, or -1 with err set. */
+static int same_python(const model *m, void *lib, char *err, size_t err_size) {
+    py_get_version version = (py_get_version)dlsym(lib, "Py_GetVersion");   /* callable before initialisation */
+    if (m->python_version[0] == '\0' || version == NULL) return 0;
+    const char *v = version();
+    size_t n = strlen(m->python_version);
+    if (strncmp(v, m->python_version, n) == 0 && (v[n] == '.' || v[n] == ' ' || v[n] == '+' || v[n] == '\0'))
+        return 0;
+    char shown[32];
+    snprintf(shown, sizeof shown, "%.*s", (int)strcspn(v, " "), v);
+    snprintf(err, err_size, "this FMU was built for Python %s, the Python in this process is %s: its backend "
+             "cannot run on another version's C API (build the FMU with the host's Python)", m->python_version,
+             shown);
+    return -1;
+}
 
 static int is_dir(const char *path) {
     struct stat st;
@@ -550,7 +573,7 @@ static void python_literal(const char *path, char *out, size_t size) {
    interpreter is released, so that pythonfmu's calls take it from any thread. Returns 0, or -1 with err set. */
 static int start_python(const model *m, const char *resources, char *err, size_t err_size) {
     py_is_initialized is_initialized = (py_is_initialized)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (is_initialized != NULL && is_initialized()) return 0;
+    if (is_initialized != NULL && is_initialized()) return same_python(m, RTLD_DEFAULT, err, err_size);
     void *lib = RTLD_DEFAULT;
     if (is_initialized == NULL) {
         if (m->python_library[0] == '\0') return 0; /* a table without it: the host must provide Python */
@@ -566,6 +589,7 @@ static int start_python(const model *m, const char *resources, char *err, size_t
         }
         is_initialized = (py_is_initialized)dlsym(lib, "Py_IsInitialized");
     }
+    if (same_python(m, lib, err, err_size) != 0) return -1;
     py_initialize_ex initialize = (py_initialize_ex)dlsym(lib, "Py_InitializeEx");
     py_set_home set_home = (py_set_home)dlsym(lib, "Py_SetPythonHome");
     py_decode_locale decode = (py_decode_locale)dlsym(lib, "Py_DecodeLocale");

@@ -2,6 +2,7 @@
 each scenario in a process of its own (tests/integration/fmu_misuse_host.c), so that a crash fails only its test,
 and the same calls from fmpy in this process."""
 import subprocess
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -207,3 +208,34 @@ def test_fmpy_reset_makes_a_terminated_instance_new(plate, capsys):
     inst.step()
     assert inst.get(["tip_y"]) == first
     inst.close()
+
+
+def test_an_fmu_for_another_python_version_is_refused_before_its_backend_loads(plate, tmp_path):
+    """pythonfmu's wrapper is built against one Python's C API: in a process with another version it would
+    crash the host, so the guard compares the version recorded at build time first."""
+    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
+    binary, resources, md = extracted(plate, tmp_path / "plate")
+    table = tmp_path / "plate" / "resources" / "fmi2_guard.txt"
+    lines = ["python_version 2.7" if line.startswith("python_version ") else line
+             for line in table.read_text().splitlines()]
+    table.write_text("\n".join(lines) + "\n")
+    run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
+                         text=True, env={}, timeout=60)
+    assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr
+    assert f"this FMU was built for Python 2.7, the Python in this process is {sys.version.split()[0]}" in run.stderr
+
+
+def test_fmpy_in_a_python_of_another_version_than_the_fmus_is_refused(plate, capsys):
+    """The same check in a host that runs Python itself (fmpy here, the table saying another version)."""
+    from pathlib import Path
+    md = fmpy.read_model_description(str(plate))
+    unzipped = Path(fmpy.extract(str(plate)))
+    table = unzipped / "resources" / "fmi2_guard.txt"
+    table.write_text("".join("python_version 3.99\n" if line.startswith("python_version ") else line
+                             for line in table.read_text().splitlines(keepends=True)))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="version")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        fmu.instantiate(loggingOn=True)
+    fmu.freeLibrary()
+    assert "this FMU was built for Python 3.99, the Python in this process is" in capsys.readouterr().out
