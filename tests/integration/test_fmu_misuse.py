@@ -125,34 +125,36 @@ def test_a_parameter_the_case_rejects_is_an_error_of_exit_initialisation(runs):
     assert "cannot build the solid: parameters" in runs["bad_parameter"].stderr
 
 
-def test_an_fmu_whose_python_is_gone_fails_instantiation_naming_the_library(plate, tmp_path):
-    """A host without Python, and the Python the FMU was built with not on this machine (its table points
-    elsewhere): fmi2Instantiate returns NULL with a message naming the library, instead of a crash."""
-    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
-    binary, resources, md = extracted(plate, tmp_path / "plate")
-    table = tmp_path / "plate" / "resources" / "fmi2_guard.txt"
-    lines = [("python_library /nowhere/libpython3.11.so.1.0" if line.startswith("python_library ") else
-              "python_soname libpython-not-installed.so.1" if line.startswith("python_soname ") else line)
+def _rewrite_table(table, changes: dict) -> None:
+    """The guard table with the lines of the keys in `changes` given those values."""
+    lines = [f"{line.split()[0]} {changes[line.split()[0]]}" if line.split() and line.split()[0] in changes else line
              for line in table.read_text().splitlines()]
     table.write_text("\n".join(lines) + "\n")
+
+
+def _host_alone_with_table(plate, tmp_path, changes: dict):
+    """The C host under env -i on the plate FMU whose guard table has `changes`: the finished process."""
+    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
+    binary, resources, md = extracted(plate, tmp_path / "plate")
+    _rewrite_table(tmp_path / "plate" / "resources" / "fmi2_guard.txt", changes)
     run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
                          text=True, env={}, timeout=60)
     assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr   # the host's dlopen of the FMU worked
+    return run
+
+
+def test_an_fmu_whose_python_is_gone_fails_instantiation_naming_the_library(plate, tmp_path):
+    """A host without Python, and the Python the FMU was built with not on this machine (its table points
+    elsewhere): fmi2Instantiate returns NULL with a message naming the library, instead of a crash."""
+    run = _host_alone_with_table(plate, tmp_path, {"python_library": "/nowhere/libpython3.11.so.1.0",
+                                                   "python_soname": "libpython-not-installed.so.1"})
     assert "cannot load the Python library this FMU was built with: /nowhere/libpython3.11.so.1.0" in run.stderr
     assert "libpython-not-installed.so.1" in run.stderr
 
 
 def test_an_fmu_whose_standard_library_is_gone_is_refused_before_python_starts(plate, tmp_path):
     """A missing standard library would end the host's process inside the interpreter's start: refused first."""
-    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
-    binary, resources, md = extracted(plate, tmp_path / "plate")
-    table = tmp_path / "plate" / "resources" / "fmi2_guard.txt"
-    lines = ["python_stdlib /nowhere/lib/python3.11" if line.startswith("python_stdlib ") else line
-             for line in table.read_text().splitlines()]
-    table.write_text("\n".join(lines) + "\n")
-    run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
-                         text=True, env={}, timeout=60)
-    assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr
+    run = _host_alone_with_table(plate, tmp_path, {"python_stdlib": "/nowhere/lib/python3.11"})
     assert "the standard library of the Python this FMU was built with is not at /nowhere/lib/python3.11" in run.stderr
 
 
@@ -213,15 +215,7 @@ def test_fmpy_reset_makes_a_terminated_instance_new(plate, capsys):
 def test_an_fmu_for_another_python_version_is_refused_before_its_backend_loads(plate, tmp_path):
     """pythonfmu's wrapper is built against one Python's C API: in a process with another version it would
     crash the host, so the guard compares the version recorded at build time first."""
-    exe, _ = compile_c_host(ROOT / "tests" / "integration" / "fmu_host.c", tmp_path / "fmu_host")
-    binary, resources, md = extracted(plate, tmp_path / "plate")
-    table = tmp_path / "plate" / "resources" / "fmi2_guard.txt"
-    lines = ["python_version 2.7" if line.startswith("python_version ") else line
-             for line in table.read_text().splitlines()]
-    table.write_text("\n".join(lines) + "\n")
-    run = subprocess.run([str(exe), "-", str(binary), resources, md.guid, repr(STEP), "1", "0"], capture_output=True,
-                         text=True, env={}, timeout=60)
-    assert run.returncode == 1 and "fmi2Instantiate failed" in run.stderr
+    run = _host_alone_with_table(plate, tmp_path, {"python_version": "2.7"})
     assert f"this FMU was built for Python 2.7, the Python in this process is {sys.version.split()[0]}" in run.stderr
 
 
@@ -230,9 +224,7 @@ def test_fmpy_in_a_python_of_another_version_than_the_fmus_is_refused(plate, cap
     from pathlib import Path
     md = fmpy.read_model_description(str(plate))
     unzipped = Path(fmpy.extract(str(plate)))
-    table = unzipped / "resources" / "fmi2_guard.txt"
-    table.write_text("".join("python_version 3.99\n" if line.startswith("python_version ") else line
-                             for line in table.read_text().splitlines(keepends=True)))
+    _rewrite_table(unzipped / "resources" / "fmi2_guard.txt", {"python_version": "3.99"})
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="version")
     with pytest.raises(Exception, match="Failed to instantiate"):
