@@ -24,6 +24,7 @@ from sphfsi.core import thread_count
 from sphfsi.core.case import CaseError, load_case as _load_case_file
 from sphfsi.core.case.schema import Case
 from sphfsi.core.output import read_probes
+from sphfsi.core.output.readers import read_frame, read_frame_times
 from sphfsi.core.output.layout import PROBES_CSV, RESULT_H5, RUN_JSON
 from sphfsi.core.output.lock import RunLock
 
@@ -241,25 +242,15 @@ class Run:
     @property
     def frame_times(self) -> np.ndarray:
         """The times of the complete frames in result.h5."""
-        import h5py
-        from sphfsi.core.output.journal import recover
         if not (self.dir / RESULT_H5).is_file():
             return np.zeros(0)
-        recover(self.dir)
-        with h5py.File(self.dir / RESULT_H5, "r", locking=False) as f:
-            return np.asarray(f["time"][()], dtype=np.float64)
+        return read_frame_times(self.dir)
 
     def frame(self, index: int) -> dict[str, dict[str, np.ndarray]]:
         """Frame `index` (negative from the end) as {particle set: {field: array}}, read alone."""
-        import h5py
-        times = self.frame_times
-        if not -len(times) <= index < len(times):
-            raise IndexError(f"{self.dir}: frame {index} of {len(times)}")
-        k = index % len(times)
-        with h5py.File(self.dir / RESULT_H5, "r", locking=False) as f:
-            group = f["frames"][f"{k:06d}"]
-            return {name: {fld: obj[()] for fld, obj in sets.items() if isinstance(obj, h5py.Dataset)}
-                    for name, sets in group.items()}
+        if not (self.dir / RESULT_H5).is_file():
+            raise IndexError(f"{self.dir}: frame {index} of 0")
+        return read_frame(self.dir, index)
 
     @property
     def plots(self) -> list[Path]:

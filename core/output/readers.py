@@ -50,6 +50,31 @@ def read_run_info(out_dir: str | os.PathLike) -> dict:
         return json.load(fh)
 
 
+def _frame_sets(frame) -> dict[str, dict[str, np.ndarray]]:
+    return {set_name: {field: obj[()] for field, obj in set_group.items() if isinstance(obj, h5py.Dataset)}
+            for set_name, set_group in frame.items()}
+
+
+def read_frame_times(out_dir: str | os.PathLike) -> np.ndarray:
+    """The times of the complete frames (a frame left half-written by a killed writer is first undone with
+    :func:`recover`, which modifies result.h5)."""
+    path = _require(Path(out_dir) / RESULT_H5)
+    recover(out_dir)
+    with h5py.File(path, "r", locking=False) as f:
+        # /time is extended last in a frame's session, so its length is the number of complete frames.
+        return np.asarray(f["time"][()], dtype=np.float64)
+
+
+def read_frame(out_dir: str | os.PathLike, index: int) -> dict[str, dict[str, np.ndarray]]:
+    """Complete frame `index` (negative from the end) alone, as ``{set: {field: array}}``; IndexError past the
+    frames there are."""
+    count = len(read_frame_times(out_dir))
+    if not -count <= index < count:
+        raise IndexError(f"{out_dir}: frame {index} of {count}")
+    with h5py.File(Path(out_dir) / RESULT_H5, "r", locking=False) as f:
+        return _frame_sets(f["frames"][f"{index % count:06d}"])
+
+
 def read_frames(out_dir: str | os.PathLike) -> list[tuple[float, dict[str, dict[str, np.ndarray]]]]:
     """All complete frames as ``(time, {set: {field: array}})``, in order.
 
@@ -57,22 +82,9 @@ def read_frames(out_dir: str | os.PathLike) -> list[tuple[float, dict[str, dict[
     :func:`recover` (this modifies result.h5).  Loads everything into memory:
     meant for tests, plots and post-processing of modest runs.
     """
-    path = _require(Path(out_dir) / RESULT_H5)
-    recover(out_dir)
-    frames: list[tuple[float, dict[str, dict[str, np.ndarray]]]] = []
-    with h5py.File(path, "r", locking=False) as f:
-        groups = f["frames"]
-        # /time is extended last in a frame's session, so its length is the
-        # number of complete frames.
-        for k, t in enumerate(f["time"][()]):
-            frame = groups[f"{k:06d}"]
-            sets: dict[str, dict[str, np.ndarray]] = {}
-            for set_name, set_group in frame.items():
-                sets[set_name] = {
-                    field: obj[()] for field, obj in set_group.items() if isinstance(obj, h5py.Dataset)
-                }
-            frames.append((float(t), sets))
-    return frames
+    times = read_frame_times(out_dir)
+    with h5py.File(Path(out_dir) / RESULT_H5, "r", locking=False) as f:
+        return [(float(t), _frame_sets(f["frames"][f"{k:06d}"])) for k, t in enumerate(times)]
 
 
 def read_case(out_dir: str | os.PathLike) -> dict:
