@@ -39,9 +39,9 @@ def _bin_sources(src, radius, x0, y0, nx, ny):
 
 
 @nb.njit(cache=True, inline="always")
-def _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, out, k):
-    """Visit the sources within radius of query particle a; with k >= 0 write them to out[k:], else only
-    count them. Returns the count."""
+def _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, out, k, limit):
+    """Visit the sources within radius of query particle a (cell_src: the source positions in cell order);
+    write the first `limit` of them to out[k:]. Returns their count."""
     r2 = radius * radius
     qx = query[a, 0]
     qy = query[a, 1]
@@ -52,31 +52,47 @@ def _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self
         for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
             c = jy * nx + jx
             for s in range(cell_start[c], cell_start[c + 1]):
-                b = order[s]
-                if exclude_self and b == a:
-                    continue
-                dx = qx - src[b, 0]
-                dy = qy - src[b, 1]
+                dx = qx - cell_src[s, 0]
+                dy = qy - cell_src[s, 1]
                 if dx * dx + dy * dy < r2:
-                    if k >= 0:
+                    b = order[s]
+                    if exclude_self and b == a:
+                        continue
+                    if m < limit:
                         out[k + m] = b
                     m += 1
     return m
 
 
+# neighbours a query particle's list holds in the search's one pass (a fluid particle has about 20 at
+# h = 1.2 dx); a particle with more is searched a second time
+_FIRST_PASS = 40
+
+
 @nb.njit(cache=True, parallel=True, nogil=True)
 def _search(query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self):
-    # two passes (count, then fill) so that the CSR arrays are allocated once, exactly
+    # one pass into a fixed-width buffer, then the CSR arrays allocated once, exactly; the rare longer lists are
+    # searched again. The sources are read in cell order, from a copy laid out that way (cache-friendly).
     nq = query.shape[0]
+    cell_src = np.empty((order.shape[0], 2))
+    for s in nb.prange(order.shape[0]):
+        cell_src[s, 0] = src[order[s], 0]
+        cell_src[s, 1] = src[order[s], 1]
     counts = np.zeros(nq + 1, dtype=np.int64)
-    none = np.empty(0, dtype=np.int64)
+    first = np.empty(nq * _FIRST_PASS, dtype=np.int64)
     for a in nb.prange(nq):
-        counts[a + 1] = _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, none, -1)
+        counts[a + 1] = _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, first,
+                              a * _FIRST_PASS, _FIRST_PASS)
     for a in range(nq):
         counts[a + 1] += counts[a]
     nbrs = np.empty(counts[nq], dtype=np.int64)
     for a in nb.prange(nq):
-        _scan(a, query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, nbrs, counts[a])
+        m = counts[a + 1] - counts[a]
+        if m <= _FIRST_PASS:
+            for j in range(m):
+                nbrs[counts[a] + j] = first[a * _FIRST_PASS + j]
+        else:
+            _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, nbrs, counts[a], m)
     return counts, nbrs
 
 
@@ -100,10 +116,27 @@ def neighbour_lists(query: np.ndarray, radius: float, source: np.ndarray | None 
     return _search(query, src, radius, x0, y0, nx, ny, cell_start, order, same)
 
 
+@nb.njit(cache=True, nogil=True)
+def _bounds(src):
+    """(x min, y min, x max, y max) of a non-empty (n, 2) array: one pass instead of numpy's strided reductions
+    along axis 0 (0.2 ms for 3 200 particles, six times a fluid step)."""
+    x0 = x1 = src[0, 0]
+    y0 = y1 = src[0, 1]
+    for i in range(1, src.shape[0]):
+        x = src[i, 0]
+        y = src[i, 1]
+        x0 = min(x0, x)
+        x1 = max(x1, x)
+        y0 = min(y0, y)
+        y1 = max(y1, y)
+    return x0, y0, x1, y1
+
+
 def _grid(src: np.ndarray, radius: float):
     """(x0, y0, nx, ny): the cell grid of side `radius` over the source particles (a search's and its reversal's)."""
-    x0, y0 = src.min(axis=0) - 1e-9 * radius
-    x1, y1 = src.max(axis=0)
+    x0, y0, x1, y1 = _bounds(src)
+    x0 -= 1e-9 * radius
+    y0 -= 1e-9 * radius
     nx = int((x1 - x0) / radius) + 1
     ny = int((y1 - y0) / radius) + 1
     if nx * ny > max(MAX_CELLS_PER_SOURCE * src.shape[0], MAX_CELLS_FLOOR):

@@ -28,7 +28,6 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse.csgraph import connected_components
 
 from sphfsi.core.kernel import grad_w
 
@@ -71,7 +70,14 @@ def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, h, row_offset, col_of
 
 
 def build_matrix(blocks, positions, volumes, h, alpha=None):
-    """The PPE matrix over several particle sets, as scipy.sparse CSR.
+    """The PPE matrix over several particle sets, as scipy.sparse CSR (matrix_triplets' entries)."""
+    rows, cols, vals, n = matrix_triplets(blocks, positions, volumes, h, alpha)
+    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+
+
+def matrix_triplets(blocks, positions, volumes, h, alpha=None):
+    """The PPE matrix over several particle sets as (rows, cols, vals, n): the off-diagonal entries of every
+    block's pairs in the blocks' and pairs' order, then the n diagonal entries in row order.
 
     blocks     list of (query set index, source set index, offsets, nbrs), each CSR list from
                neighbour_lists(positions[q], 2h, positions[s]) (or neighbour_lists(positions[q], 2h) for q == s)
@@ -115,7 +121,61 @@ def build_matrix(blocks, positions, volumes, h, alpha=None):
     rows[npairs:] = np.arange(n)
     cols[npairs:] = np.arange(n)
     vals[npairs:] = diag
-    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+    return rows, cols, vals, n
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
+def _sorted_csr(rows, cols, vals, n_rows):
+    """CSR arrays of COO triplets, each row's entries by ascending column; returns (indptr, indices, data, the
+    first row holding one column twice or -1)."""
+    indptr = np.zeros(n_rows + 1, dtype=np.int64)
+    for j in range(rows.shape[0]):
+        indptr[rows[j] + 1] += 1
+    for r in range(n_rows):
+        indptr[r + 1] += indptr[r]
+    fill = indptr[:-1].copy()
+    indices = np.empty(rows.shape[0], dtype=np.int32)
+    data = np.empty(rows.shape[0])
+    for j in range(rows.shape[0]):
+        k = fill[rows[j]]
+        indices[k] = cols[j]
+        data[k] = vals[j]
+        fill[rows[j]] += 1
+    repeated = np.full(n_rows, False)
+    for r in nb.prange(n_rows):          # insertion sort: a row holds a few dozen entries
+        for k in range(indptr[r] + 1, indptr[r + 1]):
+            c = indices[k]
+            v = data[k]
+            m = k - 1
+            while m >= indptr[r] and indices[m] > c:
+                indices[m + 1] = indices[m]
+                data[m + 1] = data[m]
+                m -= 1
+            indices[m + 1] = c
+            data[m + 1] = v
+            if m >= indptr[r] and indices[m] == c:
+                repeated[r] = True
+    for r in range(n_rows):
+        if repeated[r]:
+            return indptr, indices, data, r
+    return indptr, indices, data, -1
+
+
+def csr_from_triplets(rows, cols, vals, shape):
+    """scipy CSR of COO triplets with sorted column indices, the matrix coo_matrix(...).tocsr() gives, built in
+    one compiled pass instead of scipy's conversions, sort and index-type checks (about 2 ms of the dam break's
+    29 ms step at 3 200 particles). Triplets that repeat an entry go through scipy, which sums them."""
+    n_rows, n_cols = shape
+    if max(n_rows, n_cols, len(vals)) >= 2 ** 31:
+        return sp.coo_matrix((vals, (rows, cols)), shape=shape).tocsr()
+    indptr, indices, data, repeated = _sorted_csr(np.ascontiguousarray(rows, dtype=np.int64),
+                                                  np.ascontiguousarray(cols, dtype=np.int64),
+                                                  np.ascontiguousarray(vals, dtype=np.float64), n_rows)
+    if repeated >= 0:
+        return sp.coo_matrix((vals, (rows, cols)), shape=shape).tocsr()
+    A = sp.csr_matrix((data, indices, indptr.astype(np.int32)), shape=shape)
+    A.has_sorted_indices = True
+    return A
 
 
 # --------------------------------------------------------------------------------------------- solution
@@ -123,14 +183,48 @@ def build_matrix(blocks, positions, volumes, h, alpha=None):
 def unanchored_rows(A):
     """Boolean mask of the rows in connected groups that nothing anchors: zero row sums everywhere in the
     group (pure Neumann) and no Dirichlet or partially weighted row, so the pressure there is fixed only up to
-    a constant. Also returns the group label of every row."""
+    a constant. Also returns the group label of every row (the groups of the matrix's graph, its edges taken
+    both ways), in one compiled pass over the CSR arrays."""
     A = sp.csr_matrix(A)
-    d = A.diagonal()
-    rowsum = A @ np.ones(A.shape[0])
-    anchored = np.abs(rowsum) > 1e-8 * np.abs(d)
-    ncomp, label = connected_components(A, directed=True, connection="weak")
-    has_anchor = np.bincount(label, weights=anchored.astype(np.float64), minlength=ncomp) > 0
-    return ~has_anchor[label], label
+    return _unanchored(A.indptr, A.indices, A.data)
+
+
+@nb.njit(cache=True, nogil=True)
+def _root(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]   # path halving
+        i = parent[i]
+    return i
+
+
+@nb.njit(cache=True, nogil=True)
+def _unanchored(indptr, indices, data):
+    n = indptr.shape[0] - 1
+    parent = np.arange(n)
+    anchored = np.full(n, False)
+    for r in range(n):
+        d = 0.0
+        s = 0.0
+        for k in range(indptr[r], indptr[r + 1]):
+            c = indices[k]
+            s += data[k]          # the row sum, as A @ ones adds it
+            if c == r:
+                d += data[k]
+            else:                 # a stored entry is an edge, zero or not (as scipy's csgraph takes it)
+                a, b = _root(parent, r), _root(parent, c)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+        anchored[r] = abs(s) > 1e-8 * abs(d)
+    label = np.empty(n, dtype=np.int64)
+    has_anchor = np.full(n, False)
+    for r in range(n):
+        label[r] = _root(parent, r)
+        if anchored[r]:
+            has_anchor[label[r]] = True
+    free = np.empty(n, dtype=np.bool_)
+    for r in range(n):
+        free[r] = not has_anchor[label[r]]
+    return free, label
 
 
 def check_anchored(A, search_groups: bool = True):

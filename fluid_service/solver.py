@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from sphfsi.core.kernel import SUPPORT
 from sphfsi.core.neighbours import neighbour_lists, reversed_lists
@@ -25,7 +24,7 @@ from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 from . import operators as op
 from .boundary import BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, shepard_average, shepard_weights
 from .free_surface import classify, ppe_weights, surface_normals
-from .ppe import PressureSolver, build_matrix, unanchored_rows
+from .ppe import PressureSolver, csr_from_triplets, matrix_triplets, unanchored_rows
 from .shifting import taylor_correct
 
 
@@ -370,15 +369,18 @@ class FluidSolver:
         volumes = [self.vol] + [b.vol for b in B]
         blocks = [(0, 0, *ff)] + [(0, i + 1, *lists) for i, lists in enumerate(fb)]
         nb_total = sum(len(b) for b in B)
-        A_f = build_matrix(blocks, positions, volumes, m.h,
-                           alpha=np.concatenate([alpha, np.ones(nb_total)]))[:nf]
+        n = nf + nb_total
+        rows, cols, vals, _ = matrix_triplets(blocks, positions, volumes, m.h,
+                                              alpha=np.concatenate([alpha, np.ones(nb_total)]))
+        # the fluid rows: every pair (the fluid is the only query set), then the fluid's own diagonal entries
+        fluid_rows = len(rows) - n + nf
         rhs_f = -alpha * m.density * div_u / dt
         if not B:
-            return A_f[:, :nf].tocsr(), rhs_f
+            return csr_from_triplets(rows[:fluid_rows], cols[:fluid_rows], vals[:fluid_rows], (nf, nf)), rhs_f
         # boundary rows, scaled like the fluid rows so that one preconditioner serves both
-        scale = float(A_f.diagonal().mean()) if nf else 1.0
+        scale = float(vals[fluid_rows - nf:fluid_rows].mean()) if nf else 1.0
         gravity = np.asarray(m.gravity, dtype=np.float64)
-        rows, cols, vals, rhs_b = [], [], [], []
+        rows, cols, vals, rhs_b = [rows[:fluid_rows]], [cols[:fluid_rows]], [vals[:fluid_rows]], []
         start = nf
         for b, lists, om in zip(B, bf, omega):
             offsets, nbrs = lists
@@ -391,10 +393,8 @@ class FluidSolver:
             rhs_b.append(scale * m.density * neumann_rhs(b.x, b.v, b.a, b.normal, xs, u_star, om, offsets, nbrs,
                                                                  gravity, 1.0 / dt))
             start += len(b)
-        n = nf + nb_total
-        W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows) - nf, np.concatenate(cols))),
-                          shape=(nb_total, n)).tocsr()
-        return sp.vstack([A_f, W]).tocsr(), np.concatenate([rhs_f] + rhs_b)
+        A = csr_from_triplets(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), (n, n))
+        return A, np.concatenate([rhs_f] + rhs_b)
 
     def _anchor(self, A, rhs, div_r):
         """A detached group of fluid particles whose kernels are filled by walls (a drop in a corner) has no

@@ -66,6 +66,25 @@ def test_neighbour_search_matches_brute_force(layout):
     assert np.array_equal(pair_index(offsets), np.repeat(np.arange(len(other)), np.diff(offsets)))
 
 
+def test_each_list_is_ordered_by_cell_then_index_however_long_it_is():
+    """The one-pass search keeps up to a fixed count per particle and searches longer lists again: both kinds come
+    out in the documented order (every floating-point sum over a list follows it)."""
+    rng = np.random.default_rng(3)
+    pos = np.concatenate([0.5 + 0.01 * rng.standard_normal((300, 2)), rng.uniform(0, 1, size=(600, 2))])
+    radius = 0.05
+    offsets, nbrs = neighbour_lists(pos, radius)
+    lengths = np.diff(offsets)
+    assert lengths.max() > 100 and (lengths[lengths > 0] < 40).any()   # both kinds of list are there
+    x0, y0 = pos.min(axis=0) - 1e-9 * radius
+    nx = int((pos[:, 0].max() - x0) / radius) + 1
+    cell = (np.minimum(((pos[:, 1] - y0) / radius).astype(int), 10 ** 6) * nx
+            + ((pos[:, 0] - x0) / radius).astype(int))
+    for a in range(len(pos)):
+        b = nbrs[offsets[a]:offsets[a + 1]]
+        key = cell[b] * len(pos) + b
+        assert (np.diff(key) > 0).all(), a
+
+
 def test_neighbour_search_rejects_a_particle_far_outside():
     pos = np.concatenate([lattice(10, 0.01), [[1e4, 1e4]]])
     with pytest.raises(ValueError, match="left the domain"):

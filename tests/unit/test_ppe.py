@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 
 from sphfsi.fluid_service.operators import laplacian
-from sphfsi.fluid_service.ppe import PPEError, PressureSolver, build_matrix
+from sphfsi.fluid_service.ppe import PPEError, PressureSolver, build_matrix, csr_from_triplets, unanchored_rows
 from sphfsi.core.geometry import inside_box, lattice_block
 from sphfsi.core.neighbours import neighbour_lists
 
@@ -331,3 +331,49 @@ def test_the_compiled_solve_gives_the_same_bits_on_one_thread_and_two():
         numba.set_num_threads(before)
     (x1, it1, _), (x2, it2, _) = results
     assert it1 == it2 and np.array_equal(x1, x2)
+
+
+def _random_triplets(rng, n, per_row):
+    rows = np.repeat(np.arange(n), per_row)
+    cols = np.concatenate([rng.choice(n, per_row, replace=False) for _ in range(n)])
+    order = rng.permutation(len(rows))                  # the rows interleaved, as several blocks give them
+    return rows[order], cols[order], rng.standard_normal(len(rows))
+
+
+def test_the_compiled_csr_is_scipys_to_the_bit():
+    rng = np.random.default_rng(11)
+    rows, cols, vals = _random_triplets(rng, 300, 12)
+    ref = sp.coo_matrix((vals, (rows, cols)), shape=(300, 300)).tocsr()
+    ref.sort_indices()
+    A = csr_from_triplets(rows, cols, vals, (300, 300))
+    assert A.has_sorted_indices
+    for got, want in ((A.indptr, ref.indptr), (A.indices, ref.indices), (A.data, ref.data)):
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+def test_repeated_triplets_are_summed_as_scipy_sums_them():
+    rows = np.array([0, 1, 0, 1, 0])
+    cols = np.array([1, 0, 1, 1, 0])
+    vals = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    A = csr_from_triplets(rows, cols, vals, (2, 2))
+    assert np.array_equal(A.toarray(), [[5.0, 4.0], [2.0, 4.0]])
+
+
+def test_the_compiled_group_search_finds_scipys_groups():
+    """Two groups of pure-Neumann rows (zero row sums), one of them anchored by a weighted row whose entries are
+    stored zeros, and one isolated row: the unanchored rows and the grouping are what scipy's search gives."""
+    from scipy.sparse.csgraph import connected_components
+    blocks = []
+    for size in (5, 4):
+        L = 2.0 * np.eye(size) - np.eye(size, k=1) - np.eye(size, k=-1)
+        L[0, 0] = L[-1, -1] = 1.0
+        blocks.append(sp.csr_matrix(L))
+    A = sp.block_diag(blocks + [sp.eye(1)]).tocsr()
+    row = slice(A.indptr[5], A.indptr[6])   # the second group's first row weighted to zero off the diagonal
+    A.data[row][A.indices[row] == 6] = 0.0  # (alpha = 0), the entry kept
+    assert A[5, 6] == 0.0 and A.nnz == 3 * 5 - 2 + 3 * 4 - 2 + 1
+    free, label = unanchored_rows(A)
+    assert np.array_equal(free, [True] * 5 + [False] * 4 + [False])
+    _, ref = connected_components(A, directed=True, connection="weak")
+    same = label[:, None] == label[None, :]
+    assert np.array_equal(same, ref[:, None] == ref[None, :])
