@@ -1,4 +1,5 @@
-"""Implicit coupling variants on the gate and the baffle: iterations per window, wall time and the peak.
+"""Coupling variants on the gate and the baffle: iterations per window, wall time and the peak (the implicit
+scheme's accelerations, and the explicit scheme with the fluid's Robin interface).
 
     python benchmarks/implicit_coupling.py [--cases gate,baffle] [--variants NAME,...] [--gate-dx 0.0025]
                                            [--baffle-dx 0.0073] [--end-time T] [--name implicit_coupling]
@@ -30,28 +31,36 @@ sys.path.insert(0, str(Path(__file__).parent))
 from results_io import record_result  # noqa: E402  (benchmarks/)
 
 CASES = {"gate": ROOT / "cases" / "elastic_gate.toml", "baffle": ROOT / "cases" / "elastic_baffle.toml"}
-# every variant spells out both keys the defaults changed in (so that it means the same after a change)
-_PLAIN = ("coupling.acceleration.reuse_windows=0", "coupling.acceleration.scaling=none")
+# every variant spells out the keys the defaults changed in (so that it means the same after a change): the
+# scheme and the fluid's interface condition (the gate's default became explicit with the Robin interface on
+# 2026-12-18), the acceleration's reuse and scaling
+_IMPLICIT = ("coupling.scheme=implicit", "coupling.interface=dirichlet")
+_PLAIN = (*_IMPLICIT, "coupling.acceleration.reuse_windows=0", "coupling.acceleration.scaling=none")
 VARIANTS = {
     "iqn_ils": ("IQN-ILS, no reuse, velocities in m/s (the default until 2026-12)", _PLAIN),
-    "reuse 5": ("IQN-ILS reusing the last 5 windows' columns", ("coupling.acceleration.reuse_windows=5",
+    "reuse 5": ("IQN-ILS reusing the last 5 windows' columns", (*_IMPLICIT, "coupling.acceleration.reuse_windows=5",
                                                               "coupling.acceleration.scaling=none")),
-    "scaled": ("IQN-ILS, velocities times the window length", ("coupling.acceleration.reuse_windows=0",
+    "scaled": ("IQN-ILS, velocities times the window length", (*_IMPLICIT, "coupling.acceleration.reuse_windows=0",
                                                              "coupling.acceleration.scaling=window")),
-    "scaled + reuse 5": ("both", ("coupling.acceleration.scaling=window", "coupling.acceleration.reuse_windows=5")),
-    "scaled + reuse 10": ("both, 10 windows (the default)", ("coupling.acceleration.scaling=window",
-                                                            "coupling.acceleration.reuse_windows=10")),
-    "scaled + reuse 20": ("both, 20 windows", ("coupling.acceleration.scaling=window",
+    "scaled + reuse 5": ("both", (*_IMPLICIT, "coupling.acceleration.scaling=window",
+                                  "coupling.acceleration.reuse_windows=5")),
+    "scaled + reuse 10": ("both, 10 windows (the implicit scheme's default)",
+                          (*_IMPLICIT, "coupling.acceleration.scaling=window", "coupling.acceleration.reuse_windows=10")),
+    "scaled + reuse 20": ("both, 20 windows", (*_IMPLICIT, "coupling.acceleration.scaling=window",
                                                "coupling.acceleration.reuse_windows=20")),
     "2nd-order guess": ("first guess to second order", (*_PLAIN, "coupling.predictor=acceleration")),
-    "scaled + reuse 5 + 2nd order": ("all three", ("coupling.acceleration.scaling=window",
+    "scaled + reuse 5 + 2nd order": ("all three", (*_IMPLICIT, "coupling.acceleration.scaling=window",
                                                    "coupling.acceleration.reuse_windows=5",
                                                    "coupling.predictor=acceleration")),
     "aitken": ("Aitken relaxation", ("coupling.acceleration.kind=aitken", *_PLAIN)),
-    "AMG every step": ("the default coupling (scaled + reuse 10), a new AMG hierarchy every fluid step",
-                                          ("coupling.acceleration.scaling=window",
+    "AMG every step": ("the implicit default (scaled + reuse 10), a new AMG hierarchy every fluid step",
+                                          (*_IMPLICIT, "coupling.acceleration.scaling=window",
                                            "coupling.acceleration.reuse_windows=10",
                                            "fluid.pressure_solver.amg_reuse=1")),
+    "explicit Robin": ("explicit, one pass per window, the structure's inertia in the fluid's pressure",
+                        ("coupling.scheme=explicit", "coupling.interface=robin")),
+    "explicit Dirichlet": ("explicit, one pass per window, the fluid given the structure's velocity",
+                            ("coupling.scheme=explicit", "coupling.interface=dirichlet")),
 }
 
 
@@ -104,7 +113,7 @@ def main(argv=None) -> int:
                                                               Path(tmp) / f"{case}_{len(rows)}")}
                 rows.append(row)
                 print(json.dumps({k: v for k, v in row.items() if k != "tip_x"}), flush=True)
-    lines = [f"# Implicit coupling variants ({time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores)",
+    lines = [f"# Coupling variants ({time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores)",
              "", f"`python benchmarks/implicit_coupling.py --cases {args.cases} --gate-dx {args.gate_dx} --baffle-dx "
              f"{args.baffle_dx}{' --end-time ' + args.end_time if args.end_time else ''}`, in process on one thread, "
              "one run each, variants alternated. Iterations: evaluations of the fluid and the solid per window.", "",

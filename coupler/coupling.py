@@ -5,7 +5,10 @@ the calls, and knows nothing of SPH:
 - `Uncoupled`: one participant, or several independent ones: each advances on its own.
 - `ExplicitStaggered` (METHOD section 5, Fig. 3): per coupling window (one fluid step, its length the fluid's
   stable step) the solid sends the interface kinematics, the fluid advances and returns the interface loads,
-  the solid sub-cycles across the window with those loads.
+  the solid sub-cycles across the window with those loads. With the fluid's Robin interface
+  (coupling.interface = "robin", the fluid's own wall condition: fluid_service/boundary.py robin_entries) the
+  fluid takes the structure's inertia into its pressure, which removes the added-mass instability that makes this
+  scheme diverge on a light structure; the coupler's exchange is the same.
 - `Implicit`: per window, the same exchange repeated from saved states until the interface displacement the
   solid returns agrees with the one the fluid was given, to a relative tolerance; the next guess comes from a
   fixed-point acceleration (acceleration.py: constant relaxation, Aitken, IQN-ILS), in the one loop of
@@ -31,7 +34,7 @@ import numpy as np
 from sphfsi.core.protocol.contract import ParticipantFailure
 
 from .acceleration import make_acceleration
-from .divergence import CouplingFailure, ForceAlternation, diverging, implicit_remedy
+from .divergence import CouplingFailure, ForceAlternation, diverging, explicit_remedy, implicit_remedy
 from .iteration import displacement_residual, iterate_window
 
 
@@ -213,9 +216,13 @@ class _Coupled(_Sampling):
 class ExplicitStaggered(_Coupled):
     name = "explicit"
 
-    def __init__(self, solid, fluid):
+    def __init__(self, solid, fluid, interface: str = "dirichlet"):
         super().__init__(solid, fluid)
-        self.force_history = ForceAlternation()
+        self.interface = interface    # the fluid's condition at the structure (a fluid setting: named in messages)
+        self.force_history = ForceAlternation(explicit_remedy(interface))
+
+    def description(self) -> dict:
+        return {"scheme": self.name, "interface": self.interface}
 
     def state_extra(self) -> dict:
         return {"force_history": self.force_history.state()}
@@ -411,7 +418,7 @@ def make_scheme(case, participants):
                            f"the fluid {fluid.interface_size()}")
     c = case.coupling_settings
     if c.scheme == "explicit":
-        return ExplicitStaggered(solid, fluid)
+        return ExplicitStaggered(solid, fluid, c.interface)
     a = c.acceleration
     params = {"reuse_windows": a.reuse_windows} if a.kind == "iqn_ils" else {}
     return Implicit(solid, fluid, make_acceleration(a.kind, omega=a.omega, **params), c.tolerance,

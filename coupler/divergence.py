@@ -28,7 +28,8 @@ class ForceAlternation:
     FACTOR = -2.0
     WINDOWS = 2
 
-    def __init__(self):
+    def __init__(self, remedy: str = 'use coupling.scheme = "implicit"'):
+        self.remedy = remedy     # what the message tells the user to change
         self.forces: list[np.ndarray] = []
         self.factors: list[float] = []
 
@@ -58,8 +59,15 @@ class ForceAlternation:
         forces = " -> ".join(f"{f[0]:.4g}" for f in self.forces)
         factors = ", ".join(f"x{f:.3g}" for f in self.factors)
         return (f"the interface force (x) went {forces} N/m over the last windows ({factors} per window): the "
-                "added-mass instability of a structure light against the fluid it moves; use "
-                "coupling.scheme = \"implicit\"")
+                f"added-mass instability of a structure light against the fluid it moves; {self.remedy}")
+
+
+def explicit_remedy(interface: str) -> str:
+    """What to change when the explicit scheme diverges, for the fluid's interface condition in use."""
+    if interface == "robin":
+        return 'use coupling.scheme = "implicit" (with coupling.interface = "dirichlet")'
+    return ('use coupling.interface = "robin" (the structure\'s inertia taken into the fluid\'s pressure) or '
+            'coupling.scheme = "implicit"')
 
 
 def implicit_remedy(acceleration) -> str:

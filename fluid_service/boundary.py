@@ -53,6 +53,9 @@ class BoundarySet:
     # (thin walls and structures wetted on one side, whose far particles still see fluid through them)
     fluid_side_normals: bool = False
     a: np.ndarray = field(default=None)
+    # a structure's own mass per particle [kg/m] when the fluid's wall rows take its inertia in (robin_entries),
+    # else None
+    inertia: np.ndarray = field(default=None)
     p: np.ndarray = field(default=None)
     force: np.ndarray = field(default=None)
 
@@ -73,7 +76,7 @@ class BoundarySet:
         return len(self.x)
 
     # the set's configuration; every other field is state (positions, velocities, pressures, forces, ...)
-    CONFIGURATION = ("name", "moving", "fluid_side_normals")
+    CONFIGURATION = ("name", "moving", "fluid_side_normals", "inertia")
 
     def state(self) -> dict:
         """Copies of the fields that change as the fluid steps."""
@@ -184,6 +187,37 @@ def neumann_rhs(pos_w, vel_w, acc_w, normal_w, pos_f, ustar_f, omega, offsets, n
             s += omega[k] * (gx * rx + gy * ry + (un - gn) * (nx * rx + ny * ry))
         out[a] = s
     return out
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
+def robin_entries(pos_w, vol_w, normal_w, inertia_w, pos_f, vol_f, omega, offsets, nbrs, h, rho):
+    """The wall rows' terms of a structure whose inertia the pressure takes in (a Robin-Neumann interface): the
+    structure particle w of mass m_w ends the step at u_w = u^ + dt F_w / m_w, F_w(P) its pressure force
+    (pressure_forces), so the normal velocity of its row's right-hand side, -rho c_w (u_w . n_w) / dt with
+    c_w = sum_f omega_wf n_w . (r_w - r_f), gives the row the left-hand side term rho c_w (F_w(P) . n_w) / m_w,
+    F_w . n_w = sum_f V_w V_f (P_w + P_f) q_wf, q_wf = -n_w . grad_w W(r_w - r_f).
+    Returns (diagonal terms (n_w,), the pairs' terms (per pair of the lists)), to be added to the row's
+    P_w - sum_f omega_wf P_f."""
+    n = offsets.shape[0] - 1
+    diag = np.zeros(n)
+    pairs = np.zeros(nbrs.shape[0])
+    for a in nb.prange(n):
+        nx = normal_w[a, 0]
+        ny = normal_w[a, 1]
+        c = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            f = nbrs[k]
+            c += omega[k] * (nx * (pos_w[a, 0] - pos_f[f, 0]) + ny * (pos_w[a, 1] - pos_f[f, 1]))
+        coef = rho * c / inertia_w[a]
+        d = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            f = nbrs[k]
+            gx, gy = grad_w(pos_w[a, 0] - pos_f[f, 0], pos_w[a, 1] - pos_f[f, 1], h)
+            t = coef * vol_w[a] * vol_f[f] * -(gx * nx + gy * ny)
+            pairs[k] = t
+            d += t
+        diag[a] = d
+    return diag, pairs
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)

@@ -71,8 +71,11 @@ def build_structure(case: Case, source: str, fluid_x=None):
     except GeometryError as e:
         raise CaseError(f"{source}: {e}") from None
     # normals: the direction to the fluid neighbours, found every step (fluid_side_normals)
+    # with a Robin interface the fluid takes in the structure particles' own mass (the solid's density times
+    # their volume)
+    robin = case.coupling_settings.interface == "robin"
     return BoundarySet(STRUCTURE, X, np.zeros_like(X), vol, np.zeros_like(X), moving=True,
-                       fluid_side_normals=True)
+                       fluid_side_normals=True, inertia=case.solid.material.density * vol if robin else None)
 
 
 def _without_solid(wall: BoundarySet, case: Case) -> BoundarySet:

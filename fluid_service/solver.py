@@ -22,7 +22,8 @@ from sphfsi.core.kernel import SUPPORT
 from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 
 from . import operators as op
-from .boundary import BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, shepard_average, shepard_weights
+from .boundary import (BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, robin_entries, shepard_average,
+                       shepard_weights)
 from .free_surface import classify, ppe_weights, surface_normals
 from .ppe import PressureSolver, csr_from_triplets, matrix_triplets, unanchored_rows
 from .shifting import taylor_correct
@@ -387,10 +388,19 @@ class FluidSolver:
             first = np.repeat(np.arange(len(b)), np.diff(offsets))
             rows += [start + first, start + np.arange(len(b))]
             cols += [nbrs, start + np.arange(len(b))]
-            vals += [-scale * om, np.full(len(b), scale)]
             if b.fluid_side_normals:
                 b.normal = fluid_side_normals(b.x, xs, om, offsets, nbrs)
-            rhs_b.append(scale * m.density * neumann_rhs(b.x, b.v, b.a, b.normal, xs, u_star, om, offsets, nbrs,
+            u_end = b.v
+            if b.inertia is None:
+                vals += [-scale * om, np.full(len(b), scale)]
+            else:
+                # the structure's end-of-step velocity without this step's change of its pressure force: its
+                # velocity now, carried on with its last acceleration less the part the last force gave it
+                u_end = b.v + dt * (b.a - b.force / b.inertia[:, None])
+                d, pairs = robin_entries(b.x, b.vol, b.normal, b.inertia, xs, self.vol, om, offsets, nbrs, m.h,
+                                         m.density)
+                vals += [scale * (pairs - om), scale * (1.0 + d)]
+            rhs_b.append(scale * m.density * neumann_rhs(b.x, u_end, b.a, b.normal, xs, u_star, om, offsets, nbrs,
                                                                  gravity, 1.0 / dt))
             start += len(b)
         A = csr_from_triplets(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), (n, n))

@@ -264,6 +264,18 @@ class Coupling(Strict):
     # ("velocity"), or with its change over the last two windows too ("acceleration": second order)
     predictor: Literal["velocity", "acceleration"] = "velocity"
     acceleration: CouplingAcceleration = CouplingAcceleration()
+    # the fluid's condition at the structure: its velocity as the solid gives it ("dirichlet"), or with the
+    # structure's own inertia taken into the pressure ("robin": the structure ends the fluid's step at its given
+    # velocity plus its pressure force over its mass, a Robin-Neumann interface; explicit scheme only)
+    interface: Literal["dirichlet", "robin"] = "dirichlet"
+
+    @model_validator(mode="after")
+    def _robin_is_explicit(self):
+        if self.interface == "robin" and self.scheme != "explicit":
+            raise ValueError('interface = "robin" is a condition of the explicit scheme (the implicit scheme '
+                             'iterates the added mass out instead): set scheme = "explicit" or interface = '
+                             '"dirichlet"')
+        return self
 
 
 ENDPOINT_PATTERN = r"^(tcp://[^\s:]+:[0-9]{1,5}|ipc://\S+)$"

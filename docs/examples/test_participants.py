@@ -23,7 +23,9 @@ RHO, G = 1000.0, 9.81
 
 
 def test_the_gate_held_still_feels_the_hydrostatic_force(sphfsi_service):
-    fluid = sphfsi_service("fluid", GATE, COARSE)
+    # a prescribed structure needs the fluid's Dirichlet interface: the gate's own Robin interface lets the
+    # structure give way within each fluid step, as a free structure would
+    fluid = sphfsi_service("fluid", GATE, {**COARSE, "coupling.interface": "dirichlet"})
     held = PrescribedMotion.rigid(interface_positions(GATE, COARSE))   # the structure at rest, where it starts
     trace = drive_fluid(fluid, held, until=0.02)                         # windows of the fluid's own step
     force_x = trace.loads[-1, :, 0].sum()                                # N per metre of depth

@@ -25,8 +25,13 @@ def test_interface_is_the_solid_within_kernel_reach_of_its_surface():
     assert len(idx) == len(X)
 
 
-def _coupled(scheme, windows=5):
-    case, _ = load_case(GATE, COARSE + [f'coupling.scheme="{scheme}"'])
+# scheme and the fluid's interface condition of each variant
+VARIANTS = {"explicit": ("explicit", "dirichlet"), "implicit": ("implicit", "dirichlet"), "robin": ("explicit", "robin")}
+
+
+def _coupled(variant, windows=5):
+    scheme, interface = VARIANTS[variant]
+    case, _ = load_case(GATE, COARSE + [f'coupling.scheme="{scheme}"', f'coupling.interface="{interface}"'])
     solid, fluid = build_participants(case, str(GATE))
     solid.initialise()
     fluid.initialise()
@@ -42,8 +47,9 @@ def _coupled(scheme, windows=5):
     return s, solid, fluid, totals
 
 
-# windows coupled per scheme: the explicit scheme is looked at over 2, the implicit one over 6
-WINDOWS = {"explicit": 2, "implicit": 6}
+# windows coupled per variant: the explicit scheme is looked at over 2, the implicit one over 6, the explicit one
+# with the Robin interface over 30 (0.03 s, where the gate has moved 8.7 mm)
+WINDOWS = {"explicit": 2, "implicit": 6, "robin": 30}
 
 
 @pytest.fixture(scope="module")
@@ -58,13 +64,14 @@ def coupled():
     return get
 
 
-@pytest.mark.parametrize("scheme, cls", [("explicit", ExplicitStaggered), ("implicit", Implicit)])
+@pytest.mark.parametrize("scheme, cls", [("explicit", ExplicitStaggered), ("implicit", Implicit),
+                                         ("robin", ExplicitStaggered)])
 def test_case_chooses_the_coupling_scheme(coupled, scheme, cls):
     s, _, _, _ = coupled(scheme)
     assert isinstance(s, cls)
 
 
-@pytest.mark.parametrize("scheme", ["explicit", "implicit"])
+@pytest.mark.parametrize("scheme", ["explicit", "implicit", "robin"])
 def test_solid_receives_exactly_the_interface_force_of_the_fluid(coupled, scheme):
     _, _, _, totals = coupled(scheme)
     for loads, on_interface, on_solid in totals:
@@ -80,6 +87,20 @@ def test_first_explicit_window_sees_the_hydrostatic_push_on_the_gate(coupled):
     rho, g, H, y0, y1 = 1000.0, 9.81, 0.14, 0.001, 0.083
     hydro = rho * g * ((H * y1 - y1 ** 2 / 2) - (H * y0 - y0 ** 2 / 2))
     assert abs(totals[0][0][0] / hydro - 1.0) < 0.1, (totals[0][0], hydro)
+
+
+def test_robin_interface_makes_one_explicit_pass_follow_the_implicit_coupling(coupled):
+    """With the Dirichlet interface the explicit scheme diverges on the gate within three windows
+    (test_coupling_failures); with the Robin interface it runs one pass per window and its tip follows the
+    implicit scheme's (measured: 8.50 against 8.71 mm at 0.03 s, 2.4 %; the whole 0.15 s within 0.41 mm)."""
+    robin, solid, _, totals = coupled("robin")
+    implicit, solid_implicit, _, _ = _coupled("implicit", windows=30)
+    forces = np.array([loads[0] for loads, _, _ in totals])
+    assert robin.iterations == robin.windows >= 30 and np.isfinite(forces).all()
+    # no window-to-window alternation: the force along the flow grows smoothly from the first window on
+    assert (forces > 0).all() and (np.abs(np.diff(forces)) < 0.5 * forces[1:]).all(), forces
+    tip, tip_implicit = solid.probe_values()[0], solid_implicit.probe_values()[0]
+    assert tip_implicit > 0.005 and abs(tip / tip_implicit - 1.0) < 0.05, (tip, tip_implicit)
 
 
 def test_implicit_gate_moves_downstream(coupled):

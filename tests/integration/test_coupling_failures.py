@@ -7,6 +7,7 @@ import pytest
 
 from support.cli import sets, sphfsi
 from support.paths import GATE
+from support.schemes import EXPLICIT_DIRICHLET, IMPLICIT
 
 COARSE = ["numerics.dx=0.0025"]
 
@@ -19,18 +20,19 @@ def _run(out, *overrides):
 
 @pytest.fixture(scope="module")
 def explicit(tmp_path_factory):
-    return _run(tmp_path_factory.mktemp("explicit") / "run", "case.end_time=0.006", 'coupling.scheme="explicit"')
+    return _run(tmp_path_factory.mktemp("explicit") / "run", "case.end_time=0.006", *EXPLICIT_DIRICHLET)
 
 
 @pytest.fixture(scope="module")
 def constant(tmp_path_factory):
-    return _run(tmp_path_factory.mktemp("constant") / "run", "case.end_time=0.006",
+    return _run(tmp_path_factory.mktemp("constant") / "run", "case.end_time=0.006", *IMPLICIT,
                 'coupling.acceleration.kind="constant"')
 
 
 @pytest.fixture(scope="module")
 def capped(tmp_path_factory):
-    return _run(tmp_path_factory.mktemp("capped") / "run", "case.end_time=0.004", "coupling.max_iterations=5")
+    return _run(tmp_path_factory.mktemp("capped") / "run", "case.end_time=0.004", *IMPLICIT,
+                "coupling.max_iterations=5")
 
 
 def test_diverging_explicit_coupling_stops_with_exit_3(explicit):
@@ -43,7 +45,7 @@ def test_diverging_explicit_coupling_is_named_with_its_remedy(explicit):
     # the fluid's speed check may stop the window before the coupler's own test: the diagnosis still leads
     assert ("explicit coupling diverges in window 3" in line or "explicit coupling was diverging before window 3" in line)
     assert line.index("added-mass instability") < line.index("fluid")
-    assert 'coupling.scheme = "implicit"' in line
+    assert 'coupling.interface = "robin"' in line and 'coupling.scheme = "implicit"' in line
 
 
 def test_diverging_explicit_coupling_stops_before_the_fluid_step_collapses(explicit):
@@ -71,7 +73,7 @@ def test_unconverged_windows_are_counted_in_run_json(capped):
 
 
 def test_unconverged_windows_stop_the_run_when_the_case_says_so(tmp_path):
-    result, run = _run(tmp_path / "run", "case.end_time=0.004", "coupling.max_iterations=2",
+    result, run = _run(tmp_path / "run", "case.end_time=0.004", *IMPLICIT, "coupling.max_iterations=2",
                        'coupling.on_not_converged="stop"')
     assert result.returncode == 3 and run["status"] == "failed"
     assert "coupling window 1 (t = 0 s) did not converge" in result.stderr

@@ -9,8 +9,10 @@ import pytest
 
 from support.cli import sets, sphfsi
 from support.paths import DAM, GATE
+from support.schemes import EXPLICIT_DIRICHLET, IMPLICIT
 
 GATE_SHORT = ["numerics.dx=0.0025", "case.end_time=0.01"]
+GATE_IMPLICIT = [*GATE_SHORT, *IMPLICIT]
 DAM_COARSE = ["numerics.dx=0.0073"]
 
 
@@ -39,9 +41,24 @@ def _completed_sanely(result, run, out):
     ("solid.material.poisson_ratio=0.499", "near-incompressible"),  # 7.3; the sub-steps 9 x more
 ], ids=lambda v: v if isinstance(v, str) and "=" not in v else None)
 def test_implicit_iqn_ils_completes_the_gate_with_its_solid(tmp_path, setting, expected):
-    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, setting)
+    result, run = _run(GATE, tmp_path / "run", *GATE_IMPLICIT, setting)
     assert _completed_sanely(result, run, tmp_path / "run"), (expected, result.stderr[-800:])
     assert 1.0 < run["coupling_summary"]["mean_iterations"] < 30.0
+
+
+@pytest.mark.parametrize("setting", ["solid.material.youngs_modulus=1.2e9", "solid.material.density=100.0",
+                                     "solid.material.density=10.0"])
+def test_the_robin_interface_completes_the_gate_where_iqn_ils_cannot_or_barely_can(tmp_path, setting):
+    """The gate's own scheme (explicit, the fluid's Robin interface) at a 100 x stiffer gate and at structures 10
+    and 100 times lighter than the water, where IQN-ILS needs 5.9 iterations per window or does not converge
+    (below): one pass per window, finite and sane to 0.01 s (measured tips 0.37, 0.90, 0.54 mm; against the
+    implicit scheme's 0.64 mm for the stiffer gate: the splitting lags most for a stiff structure in long windows,
+    docs/method-notes.md)."""
+    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, setting)
+    assert _completed_sanely(result, run, tmp_path / "run"), result.stderr[-800:]
+    assert run["coupling_summary"]["mean_iterations"] == 1.0
+    header, data = _probes(tmp_path / "run")
+    assert 0.0 < data[-1, header.index("tip_x")] < 0.005       # downstream, by less than 5 mm in 0.01 s
 
 
 def test_the_largest_allowed_solid_cfl_completes_the_gate(tmp_path):
@@ -51,7 +68,7 @@ def test_the_largest_allowed_solid_cfl_completes_the_gate(tmp_path):
 
 @pytest.mark.parametrize("setting", ["solid.material.youngs_modulus=1.2e9", "solid.material.density=500.0"])
 def test_explicit_coupling_on_the_gate_is_stopped_as_diverging_naming_the_implicit_scheme(tmp_path, setting):
-    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, setting, 'coupling.scheme="explicit"')
+    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, setting, *EXPLICIT_DIRICHLET)
     line = result.stderr.strip().splitlines()[-1]
     assert result.returncode == 3 and 'scheme = "implicit"' in line
     assert "explicit coupling diverges" in line or "explicit coupling was diverging" in line
@@ -61,7 +78,7 @@ def test_explicit_coupling_on_the_gate_is_stopped_as_diverging_naming_the_implic
 def test_a_structure_ten_times_lighter_than_the_water_stops_with_the_coupling_named(tmp_path):
     # rho_s / rho_f = 0.1: IQN-ILS does not converge in 30 iterations; the windows accepted short of the tolerance
     # are warned as they come, and the blow-up that follows is told as their consequence
-    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, "solid.material.density=100.0")
+    result, run = _run(GATE, tmp_path / "run", *GATE_IMPLICIT, "solid.material.density=100.0")
     assert result.returncode == 3, result.stderr[-800:]
     assert "coupling window" in result.stderr and "did not converge" in result.stderr
     line = result.stderr.strip().splitlines()[-1]
@@ -72,7 +89,7 @@ def test_a_structure_ten_times_lighter_than_the_water_stops_with_the_coupling_na
 def test_a_structure_running_away_under_an_iqn_ils_guess_is_a_clean_stop(tmp_path):
     # with reused windows the guesses for rho_s = 100 carry the structure metres out of the tank: once a
     # traceback from the fluid's neighbour search, now a failure naming the runaway boundary
-    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, "solid.material.density=100.0",
+    result, run = _run(GATE, tmp_path / "run", *GATE_IMPLICIT, "solid.material.density=100.0",
                        "coupling.acceleration.reuse_windows=5")
     assert result.returncode == 3 and "Traceback" not in result.stderr, result.stderr[-800:]
     assert run["status"] == "failed"
@@ -112,7 +129,7 @@ def test_a_fluid_so_coarse_that_the_kernel_spans_the_column_runs_and_is_warned(t
 @pytest.mark.parametrize("setting", ["solid.material.youngs_modulus=1.2e10", "solid.material.poisson_ratio=0.49"])
 def test_slow_extremes_of_the_gates_solid_complete(tmp_path, setting):
     """E x 1000 (the solid's sub-steps x 31.6), and nu = 0.49, to 0.01 s."""
-    result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, setting)
+    result, run = _run(GATE, tmp_path / "run", *GATE_IMPLICIT, setting)
     print(setting, run.get("coupling_summary"))
     assert _completed_sanely(result, run, tmp_path / "run"), result.stderr[-800:]
     assert math.isfinite(run["coupling_summary"]["mean_iterations"])

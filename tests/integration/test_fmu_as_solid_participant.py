@@ -18,12 +18,12 @@ from sphfsi.core.output import read_probes
 from sphfsi.fmu.build import build_fmu
 from support.paths import DAM, GATE, PLATE
 
-# the explicit scheme diverges on the gate and is stopped in its 3rd window (docs/method-notes.md, Coupling): the
-# first 2 ms of it
+# the explicit scheme with the fluid's Robin interface (the gate's default; docs/method-notes.md, Coupling), and
+# the implicit scheme, which saves and restores the FMU's state
 GATE_SET = {"explicit": ["numerics.dx=0.0025", "case.end_time=0.002", "output.probe_interval=0.001",
-                         "coupling.scheme=explicit"],
+                         "coupling.scheme=explicit", "coupling.interface=robin"],
             "implicit": ["numerics.dx=0.0025", "case.end_time=0.006", "output.probe_interval=0.0005",
-                         "coupling.scheme=implicit"]}
+                         "coupling.scheme=implicit", "coupling.interface=dirichlet"]}
 SCHEMES = pytest.mark.parametrize("scheme", ["explicit", "implicit"])
 
 

@@ -29,8 +29,9 @@ def test_no_service_process_outlives_the_run(coarse_gate_zmq_run):
     assert after == before
 
 
-def test_run_json_records_a_completed_implicit_run_over_zeromq(zmq_info):
-    assert zmq_info["status"] == "completed" and zmq_info["transport"] == "zmq" and zmq_info["coupling"] == "implicit"
+def test_run_json_records_a_completed_run_of_the_cases_scheme_over_zeromq(zmq_info):
+    # the gate's own scheme: explicit, with the fluid's Robin interface
+    assert zmq_info["status"] == "completed" and zmq_info["transport"] == "zmq" and zmq_info["coupling"] == "explicit"
 
 
 def test_gate_opens_downstream(zmq_run):
@@ -48,10 +49,18 @@ def test_transport_costs_count_every_call_by_operation(zmq_info, kind):
     assert cost["calls"] == sum(op["calls"] for op in cost["by_operation"].values()) > 10
 
 
+# what each side is given (held back until its next request) and what it answers from its last advance's batch
+SETTERS = {"solid": ["set_interface_loads"], "fluid": ["set_interface_kinematics"]}
+ANSWERS = {"solid": ["interface_kinematics"], "fluid": ["interface_loads", "time_step"]}
+
+
 @KINDS
 def test_setters_and_interface_answers_travel_with_the_advances(zmq_info, kind):
     cost = zmq_info["transport_costs"][kind]
-    assert cost["requests"] < 0.5 * cost["calls"]
+    by = cost["by_operation"]
+    # none of them costs a round trip of its own, but each answer's first ask, before any advance
+    riding = sum(by[op]["calls"] for op in SETTERS[kind] + ANSWERS[kind]) - len(ANSWERS[kind])
+    assert riding > 10 and cost["requests"] <= cost["calls"] - riding
 
 
 @KINDS

@@ -23,12 +23,13 @@ from sphfsi.solid_service.participant import SolidParticipant
 from support.cli import run_case, sets, sphfsi
 from support.services import PLATE as PLATE_SOURCE
 from support.paths import DAM, GATE, PLATE
+from support.schemes import IMPLICIT
 
 # short runs, each stopped after its first checkpoint past t = 0 with at least a second of computing left
 PLATE_SHORT = ("numerics.dx=0.005", "case.end_time=0.1", "output.checkpoint_interval=0.01")
 DAM_SHORT = ("numerics.dx=0.0146", "case.end_time=0.03", "output.checkpoint_interval=0.01")
 GATE_SHORT = ("numerics.dx=0.0025", "case.end_time=0.002", "output.interval=0.001",
-              "output.checkpoint_interval=0.001")
+              "output.checkpoint_interval=0.001", *IMPLICIT)
 
 
 def stopped_run(case, out, overrides, options=(), sig=signal.SIGKILL, after=1):

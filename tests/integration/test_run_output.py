@@ -146,7 +146,10 @@ def test_gate_result_h5_frames_hold_every_participant_set(coarse_gate_zmq_run):
 def test_gate_coupling_step_log_has_a_row_per_window(coarse_gate_zmq_run):
     run, _, _ = coarse_gate_zmq_run
     lines = (run.out / "steps_coupling.csv").read_text().splitlines()
-    assert lines[0].startswith("window,t,iterations,residual,converged") and len(lines) > 5
+    # the gate's explicit scheme: one pass per window, no residual to converge (the implicit scheme's log adds
+    # converged and first_residual)
+    assert lines[0].startswith("window,t,iterations,residual,force_x") and len(lines) > 5
+    assert all(line.split(",")[2] == "1" for line in lines[1:])
 
 
 def test_run_json_lists_the_models_built_and_how_each_participant_was_reached(coarse_plate_run):
@@ -160,5 +163,4 @@ def test_run_json_lists_the_models_built_and_how_each_participant_was_reached(co
 def test_run_json_describes_the_gates_coupling(coarse_gate_zmq_run):
     run, _, _ = coarse_gate_zmq_run
     coupling = _run_json(run)["models"]["coupling"]
-    assert coupling["scheme"] == "implicit" and coupling["acceleration"]["kind"] == "iqn_ils"
-    assert coupling["tolerance"] == 1e-4 and coupling["on_not_converged"] == "warn"
+    assert coupling == {"scheme": "explicit", "interface": "robin"}

@@ -10,8 +10,9 @@ import pytest
 
 from support.cli import sets, sphfsi
 from support.paths import GATE
+from support.schemes import IMPLICIT
 
-SHORT = ["numerics.dx=0.0025", "case.end_time=0.01"]
+SHORT = ["numerics.dx=0.0025", "case.end_time=0.01", *IMPLICIT]
 EXTREMES = {                                            # iterations per window measured with Aitken
     "E / 100": "solid.material.youngs_modulus=1.2e5",       # 14.7
     "E x 100": "solid.material.youngs_modulus=1.2e9",       # 11.5
