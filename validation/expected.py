@@ -32,10 +32,12 @@ MEASURED = {
     "dam_break": Measured("numerics.dx", "front_error",
                           ((0.0146, -0.0807), (0.0073, -0.0250), (0.00365, -0.0201), (0.001825, 0.0276)),
                           "4109a803643ace23"),
-    "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.0831), (0.00125, -0.0835)),
-                             "404f169e0d85c1e5"),
+    # explicit with the fluid's Robin interface, the gate's scheme since 2026-12-18 (measured that day)
+    "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.0771), (0.00125, -0.0763)),
+                             "6a2be44b5cf7910f"),
+    # implicit, measured again on 2026-12-18 to 0.3 s (the coupling and PPE defaults of that day)
     "elastic_baffle": Measured("numerics.dx", "first_peak_error",
-                               ((0.0146, 0.0434), (0.0073, 0.0663), (0.00365, -0.0161)), "f50225a64b42ccdb"),
+                               ((0.0146, 0.0434), (0.0073, 0.0756), (0.00365, -0.0446)), "f50225a64b42ccdb"),
 }
 
 # settings that do not change what the metric measures, or that the entry varies itself

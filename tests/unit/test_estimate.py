@@ -8,6 +8,7 @@ import pytest
 from sphfsi.app.estimate import OthersLoad, describe, fluid_steps, solid_steps
 from sphfsi.core.case import load_case
 from support.paths import DAM, GATE, PLATE
+from support.schemes import EXPLICIT_ROBIN, IMPLICIT
 
 
 def test_solid_steps_are_the_end_time_over_the_stable_step_plus_one_per_advance():
@@ -17,8 +18,13 @@ def test_solid_steps_are_the_end_time_over_the_stable_step_plus_one_per_advance(
 
 
 def test_implicit_windows_add_two_roundings_each():
-    case, _ = load_case(GATE)
+    case, _ = load_case(GATE, list(IMPLICIT))
     assert solid_steps(case, {"stable_dt": 1e-5}, advances=100) == pytest.approx(0.4 / 1e-5 + 200)
+
+
+def test_explicit_windows_add_one_rounding_each():
+    case, _ = load_case(GATE, list(EXPLICIT_ROBIN))
+    assert solid_steps(case, {"stable_dt": 1e-5}, advances=100) == pytest.approx(0.4 / 1e-5 + 100)
 
 
 def test_fluid_steps_take_the_cfl_limit_at_the_scenes_speed_scale():
