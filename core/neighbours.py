@@ -147,12 +147,20 @@ def _grid(src: np.ndarray, radius: float):
 
 
 @nb.njit(cache=True, nogil=True)
+def bucket_offsets(keys, n_buckets):
+    """CSR offsets of items grouped by an integer key in [0, n_buckets): item counts per key, cumulated (length
+    n_buckets + 1; bucket b's items go to offsets[b] .. offsets[b + 1])."""
+    offsets = np.zeros(n_buckets + 1, dtype=np.int64)
+    for k in range(keys.shape[0]):
+        offsets[keys[k] + 1] += 1
+    for b in range(n_buckets):
+        offsets[b + 1] += offsets[b]
+    return offsets
+
+
+@nb.njit(cache=True, nogil=True)
 def _transpose(offsets, nbrs, n_targets, order):
-    counts = np.zeros(n_targets + 1, dtype=np.int64)
-    for k in range(nbrs.shape[0]):
-        counts[nbrs[k] + 1] += 1
-    for b in range(n_targets):
-        counts[b + 1] += counts[b]
+    counts = bucket_offsets(nbrs, n_targets)
     fill = counts[:-1].copy()
     out = np.empty(nbrs.shape[0], dtype=np.int64)
     for s in range(order.shape[0]):   # the queries in the order a search would visit them as sources

@@ -30,6 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from sphfsi.core.kernel import grad_w
+from sphfsi.core.neighbours import bucket_offsets
 
 from . import multigrid
 
@@ -128,11 +129,7 @@ def matrix_triplets(blocks, positions, volumes, h, alpha=None):
 def _sorted_csr(rows, cols, vals, n_rows):
     """CSR arrays of COO triplets, each row's entries by ascending column; returns (indptr, indices, data, the
     first row holding one column twice or -1)."""
-    indptr = np.zeros(n_rows + 1, dtype=np.int64)
-    for j in range(rows.shape[0]):
-        indptr[rows[j] + 1] += 1
-    for r in range(n_rows):
-        indptr[r + 1] += indptr[r]
+    indptr = bucket_offsets(rows, n_rows)
     fill = indptr[:-1].copy()
     indices = np.empty(rows.shape[0], dtype=np.int32)
     data = np.empty(rows.shape[0])
