@@ -15,20 +15,27 @@ MAX_CELLS_FLOOR = 1 << 20
 
 
 @nb.njit(cache=True, nogil=True)
+def bucket_offsets(keys, n_buckets):
+    """CSR offsets of items grouped by an integer key in [0, n_buckets): item counts per key, cumulated (length
+    n_buckets + 1; bucket b's items go to offsets[b] .. offsets[b + 1])."""
+    offsets = np.zeros(n_buckets + 1, dtype=np.int64)
+    for k in range(keys.shape[0]):
+        offsets[keys[k] + 1] += 1
+    for b in range(n_buckets):
+        offsets[b + 1] += offsets[b]
+    return offsets
+
+
+@nb.njit(cache=True, nogil=True)
 def _bin_sources(src, radius, x0, y0, nx, ny):
     """Counting sort of source particles into cells. Returns (cell_start, order)."""
     n = src.shape[0]
-    ncell = nx * ny
     cell_of = np.empty(n, dtype=np.int64)
-    count = np.zeros(ncell + 1, dtype=np.int64)
     for i in range(n):
         cx = min(max(int((src[i, 0] - x0) / radius), 0), nx - 1)
         cy = min(max(int((src[i, 1] - y0) / radius), 0), ny - 1)
-        c = cy * nx + cx
-        cell_of[i] = c
-        count[c + 1] += 1
-    for c in range(ncell):
-        count[c + 1] += count[c]
+        cell_of[i] = cy * nx + cx
+    count = bucket_offsets(cell_of, nx * ny)
     fill = count[:-1].copy()
     order = np.empty(n, dtype=np.int64)
     for i in range(n):
@@ -144,18 +151,6 @@ def _grid(src: np.ndarray, radius: float):
             f"particles spread over {x1 - x0:.3g} m x {y1 - y0:.3g} m, {nx * ny} search cells for "
             f"{src.shape[0]} particles: a particle has left the domain")
     return x0, y0, nx, ny
-
-
-@nb.njit(cache=True, nogil=True)
-def bucket_offsets(keys, n_buckets):
-    """CSR offsets of items grouped by an integer key in [0, n_buckets): item counts per key, cumulated (length
-    n_buckets + 1; bucket b's items go to offsets[b] .. offsets[b + 1])."""
-    offsets = np.zeros(n_buckets + 1, dtype=np.int64)
-    for k in range(keys.shape[0]):
-        offsets[keys[k] + 1] += 1
-    for b in range(n_buckets):
-        offsets[b + 1] += offsets[b]
-    return offsets
 
 
 @nb.njit(cache=True, nogil=True)

@@ -28,8 +28,8 @@ class ForceAlternation:
     FACTOR = -2.0
     WINDOWS = 2
 
-    def __init__(self, remedy: str = 'use coupling.scheme = "implicit"'):
-        self.remedy = remedy     # what the message tells the user to change
+    def __init__(self, remedy: str | None = None):
+        self.remedy = remedy or explicit_remedy("dirichlet")    # what the message tells the user to change
         self.forces: list[np.ndarray] = []
         self.factors: list[float] = []
 
