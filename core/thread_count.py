@@ -47,7 +47,16 @@ def apply(threads: int | None) -> None:
     if threads is None:
         return
     os.environ[ENV] = str(threads)
-    os.environ["NUMBA_NUM_THREADS"] = str(threads)
     numba = sys.modules.get("numba")
-    if numba is not None:
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    if numba is None:
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
+        return
+    # numba read its configuration when it was imported, and reads it again before every compilation: a pool
+    # started at the old size with NUMBA_NUM_THREADS changed since then makes the next compilation fail ("Cannot
+    # set NUMBA_NUM_THREADS ... once the threads have been launched"; only a compilation after cached kernels ran
+    # meets it). So the environment changes only while the pool has not started, and the configuration with it.
+    from numba.np.ufunc import parallel
+    if not getattr(parallel, "_is_initialized", True):
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
+        numba.config.reload_config()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))

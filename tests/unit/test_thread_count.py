@@ -1,5 +1,7 @@
 """Where the kernels' thread count comes from: --threads, else SPHFSI_THREADS, else numba's default; values
 outside 1 to the cores are refused naming their source and the range."""
+import os
+
 import pytest
 
 from sphfsi.core import thread_count
@@ -45,6 +47,46 @@ def test_applying_a_count_sets_numbas_and_the_childrens(monkeypatch):
         assert numba.get_num_threads() == 1
         assert threads_for(10 ** 6, 300) == 1      # the solid's kernels follow it
         import os
-        assert os.environ[thread_count.ENV] == "1" and os.environ["NUMBA_NUM_THREADS"] == "1"
+        assert os.environ[thread_count.ENV] == "1"
     finally:
         numba.set_num_threads(before)
+
+
+def test_a_count_applied_after_numbas_pool_started_leaves_later_compilations_working(tmp_path):
+    # numba imported and its pool started (by a cached kernel) before the count is applied, then a kernel compiled:
+    # numba refuses a NUMBA_NUM_THREADS changed under a running pool, so apply() must not change it then
+    import subprocess
+    import sys
+    script = (
+        "import os\n"
+        "os.environ.pop('NUMBA_NUM_THREADS', None); os.environ.pop('SPHFSI_THREADS', None)\n"
+        "import numba, numpy as np\n"
+        "@numba.njit(parallel=True)\n"
+        "def total(a):\n"
+        "    s = 0.0\n"
+        "    for i in numba.prange(a.shape[0]):\n"
+        "        s += a[i]\n"
+        "    return s\n"
+        "total(np.ones(8))\n"
+        "from sphfsi.core import thread_count\n"
+        "thread_count.apply(1)\n"
+        "@numba.njit\n"
+        "def later(x):\n"
+        "    return x + 1\n"
+        "print(later(1), numba.get_num_threads(), os.environ['SPHFSI_THREADS'])\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path, env={k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["2", "1", "1"]
+
+
+def test_a_count_applied_before_numbas_pool_started_sizes_the_pool(tmp_path):
+    import subprocess
+    import sys
+    script = ("import os\nos.environ.pop('NUMBA_NUM_THREADS', None)\nimport numba\n"
+              "from sphfsi.core import thread_count\nthread_count.apply(1)\n"
+              "print(numba.config.NUMBA_NUM_THREADS, os.environ['NUMBA_NUM_THREADS'])\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["1", "1"]
