@@ -9,8 +9,8 @@ scatter by +-10 % and more over a spell: the ratio is taken of the fastest run o
 repeat's pair of back-to-back runs), and reports the wall-time ratio (target: at most 1.03), the transport's
 own cost inside the ZeroMQ runs (round trips minus the time the services reported working, summed over all
 requests: run.json transport_costs) and each participant's own time in both transports (in-process calls are
-timed alike), also without the start-up (building and initialising the participants: launching the services
-and their handshake for ZeroMQ, timed separately the same way) which a short benchmark window overweights.
+timed alike: those of the fastest runs, and per participant the ratio within each back-to-back pair), also
+without the start-up (building and initialising the participants: launching the services and their handshake for ZeroMQ, timed separately the same way) which a short benchmark window overweights.
 Then times the exchange of one explicit coupling window over ZeroMQ on the same case, its advances taking no step:
 interface_kinematics from the solid, set_interface_kinematics, advance and interface_loads on the fluid,
 set_interface_loads and advance on the solid (mean of 200; the client sends them as 2 batched requests).
@@ -36,6 +36,10 @@ def main():
     walls = {k: fastest(v)[0] for k, v in runs.items()}
     pair_ratios = [z[0] / i[0] for i, z in zip(runs["inprocess"], runs["zmq"])]
     best = fastest(runs["zmq"])[1]["transport_costs"]
+    # each participant's own time as a service over in process, within each back-to-back pair (the pair shares the
+    # machine's spell, so this ratio scatters less than the runs themselves)
+    busy_ratios = {k: [z[1]["transport_costs"][k]["busy_s"] / i[1]["transport_costs"][k]["busy_s"]
+                       for i, z in zip(runs["inprocess"], runs["zmq"])] for k in sorted(best)}
     local = fastest(runs["inprocess"])[1]["transport_costs"]
     overhead = sum(c["overhead_s"] for c in best.values())
     requests = sum(c["requests"] for c in best.values())
@@ -72,6 +76,8 @@ def main():
               "in_run_overhead_share": overhead / walls["zmq"],
               "service_busy_s": {k: c["busy_s"] for k, c in best.items()},
               "inprocess_busy_s": {k: c["busy_s"] for k, c in local.items()},
+              "pair_busy_ratios": busy_ratios,
+              "median_pair_busy_ratio": {k: float(np.median(v)) for k, v in busy_ratios.items()},
               "startup_inprocess_s": start["inprocess"],
               "startup_zmq_s": start["zmq"],
               "ratio_without_startup": (walls["zmq"] - start["zmq"]) / (walls["inprocess"] - start["inprocess"]),
@@ -85,6 +91,9 @@ def main():
           f"({100 * overhead / walls['zmq']:.1f} % of its wall time, {1000 * overhead / max(requests, 1):.2f} ms "
           f"each); the participants' own time in-process / as services: "
           + ", ".join(f"{k} {local[k]['busy_s']:.1f} / {best[k]['busy_s']:.1f} s" for k in sorted(best))
+          + "; as services over in process within each pair: "
+          + "; ".join(f"{k} " + ", ".join(f"{r:.3f}" for r in v) + f" (median {np.median(v):.3f})"
+                      for k, v in busy_ratios.items())
           + "; start-up "
           f"in-process {start['inprocess']:.2f} s, ZeroMQ {start['zmq']:.2f} s, ratio without it "
           f"{record['ratio_without_startup']:.3f}; one "
