@@ -47,7 +47,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.protocol import wire
 from sphfsi.core.protocol.contract import OPERATIONS, ParticipantFailure, points
 from sphfsi.core.protocol.service import DEFAULT_COUPLER_TIMEOUT
-from sphfsi.core.protocol.sockets import set_socket_options
+from sphfsi.core.protocol.sockets import heartbeat_address, set_socket_options
 
 from .call_costs import TransportStats
 from .heartbeat import DEFAULT_INTERVAL, Heartbeat
@@ -301,8 +301,21 @@ class RemoteParticipant:
         # brings back the interface answers (module docstring)
         self.batching = "batch" in (info.get("service_operations") or ())
         if heartbeat_interval is not None and "heartbeat" in (info.get("service_operations") or ()):
-            self.heartbeat = Heartbeat(endpoint, self.who, interval=heartbeat_interval,
+            self.heartbeat = Heartbeat(self._heartbeat_endpoint(info), self.who, interval=heartbeat_interval,
                                        coupler_timeout=coupler_timeout, context=context, secure=secure)
+
+    def _heartbeat_endpoint(self, info: dict) -> str:
+        """Where the service answers heartbeats while it computes: its heartbeat endpoint (the handshake's; for tcp
+        its port on the host this client reached it at), or the request endpoint if it names none."""
+        bound = info.get("heartbeat_endpoint")
+        if bound is None:
+            return self.endpoint
+        try:
+            return heartbeat_address(self.endpoint, str(bound))
+        except ValueError as e:
+            self._channel.close()
+            raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: handshake: {e}",
+                              self.endpoint) from None
 
     # operations the served participant lacks are hidden, as they would be on the in-process object
     def __getattribute__(self, name):

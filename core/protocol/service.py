@@ -8,8 +8,12 @@
         a bad request: every request gets a reply, an error reply when it cannot be served.
         `factory(case, source)` builds the participant when the coupler sends `initialise` with the case.
 
-Two threads: the frontend owns the socket and answers heartbeats at once, also while the participant
-computes; the main thread runs the participant's operations one at a time, in arrival order.
+Two threads: the main thread owns the request socket and runs the participant's operations one at a time, in
+arrival order (at most MAX_WAITING of them queued per connection; beyond that libzmq stops reading from it); the
+watch thread owns a second socket, the heartbeat endpoint (the handshake names it: the same host on a port the
+system picks, or the ipc path with `.heartbeat`), answers heartbeats there at once, also while the participant
+computes, and decides when the coupler has gone. A heartbeat sent to the request socket is answered too, between
+operations.
 
 Each participant package runs it as its entry point (`python -m sphfsi.solid_service --endpoint
 tcp://127.0.0.1:PORT [--parent-pid PID]`, or sphfsi.fluid_service, or `sphfsi serve solid|fluid --endpoint ...`).
@@ -35,7 +39,8 @@ from sphfsi.core.case import CaseError, validate_case
 
 from . import security, wire
 from .contract import OPERATIONS, BadValues, ParticipantFailure, offered_operations, points
-from .sockets import DEFAULT_MAX_MESSAGE_BYTES, set_socket_options
+from .sockets import (DEFAULT_MAX_MESSAGE_BYTES, HEARTBEAT_MAX_MESSAGE_BYTES, heartbeat_bind_address,
+                      set_socket_options)
 
 DEFAULT_IDLE_GRACE = 2.0       # [s] a service without any coupler connection waits this long for one to return
 # [s] how long a service waits without any word from its coupler (requests or heartbeats) before it exits, unless
@@ -48,6 +53,7 @@ _STUCK_EXIT_WAIT = 2.0         # [s] for the participant to finish its operation
 _SMALL = 512                   # [bytes] heartbeats are smaller than this
 EXIT_BIND_FAILED = 4           # exit status of a service that cannot bind its endpoint
 _POLL_MS = 200
+MAX_WAITING = 8                # requests queued per connection for the participant
 # How long libgomp's idle worker threads spin before sleeping, in a service process (libgomp's default is 300 000
 # spins, some milliseconds). Services take turns on the cores: a fluid service's workers still spinning when
 # the solid service starts its sub-cycles take a core from it, and the other way round. Short enough to sleep
@@ -118,7 +124,8 @@ class Service:
         self.end_time = 0.0
         self.stopping = False
         self.served = 0
-        # what the service is doing, read by the heartbeat answers of the frontend thread (assigned whole)
+        self.heartbeat_endpoint = None   # where the watch thread answers heartbeats (the handshake says it)
+        # what the service is doing, read by the heartbeat answers of the watch thread (assigned whole)
         self.working = False
         self.current_op = None
         self.current_since = 0.0
@@ -174,6 +181,7 @@ class Service:
         return {"protocol": wire.PROTOCOL_VERSION, "kind": self.kind, "capabilities": list(self.capabilities),
                 "service_operations": list(wire.CONTROL_OPERATIONS), "pid": os.getpid(),
                 "initialised": self.participant is not None, "threads": _kernel_threads(),
+                "heartbeat_endpoint": self.heartbeat_endpoint,
                 "thread_use": _thread_use()}
 
     def dispatch(self, op: str, args: list):
@@ -184,7 +192,7 @@ class Service:
         if op == "shutdown":
             self.stopping = True
             return None
-        if op == "heartbeat":   # normally answered by the frontend thread before it gets here
+        if op == "heartbeat":   # normally answered by the watch thread, or by serve() before it gets here
             return self.activity()
         if op == "initialise":
             return self._initialise(args)
@@ -332,106 +340,95 @@ def _envelope(frames: list[bytes]) -> tuple[list[bytes], list[bytes]]:
     return frames[:1], frames[1:]
 
 
-class _Frontend(threading.Thread):
-    """The service's socket, in a thread of its own so that it answers heartbeats while the participant
-    computes in the main thread: requests go to the main thread over an inproc pair (in arrival order, at most
-    MAX_WAITING of them), replies come back the same way. It also decides when the coupler has gone: every
-    connection closed for `idle_grace` seconds, no word from it for the coupler timeout (a heartbeat sets it),
-    or the parent process gone; it then sets `exit_reason`, and ends the process itself if the main thread is
-    stuck in a computation."""
+class _Watch(threading.Thread):
+    """The service's liveness, in a thread of its own so that it keeps going while the participant computes in the
+    main thread: it answers heartbeats at once on a socket of its own (the heartbeat endpoint, named in the
+    handshake), and decides when the coupler has gone: every connection to the request socket closed for
+    `idle_grace` seconds (its monitor, `peers`), no word from the coupler for the coupler timeout (a heartbeat
+    sets it; a request is word too), or the parent process gone; it then sets `exit_reason`, and ends the process
+    itself if the main thread is stuck in a computation. The request socket is the main thread's alone: a request
+    reaches the participant with no hop between threads (0.66 -> 0.50 ms per request inside a coupled run,
+    docs/benchmarks.md)."""
 
-    MAX_WAITING = 8     # requests queued for the main thread; more get `busy`
-
-    def __init__(self, service: "Service", ctx: zmq.Context, endpoint: str, pair_address: str, *, parent,
-                 idle_grace: float, coupler_timeout: float, max_message_bytes: int, log, curve_server=None):
-        super().__init__(name=f"{service.kind}-service-frontend", daemon=True)
-        self.service, self.ctx, self.endpoint, self.pair_address = service, ctx, endpoint, pair_address
+    def __init__(self, service: "Service", ctx: zmq.Context, endpoint: str, peers: "_PeerWatch", *, parent,
+                 idle_grace: float, coupler_timeout: float, log, curve_server=None):
+        super().__init__(name=f"{service.kind}-service-watch", daemon=True)
+        self.service, self.ctx, self.endpoint, self.peers = service, ctx, endpoint, peers
         self.parent, self.idle_grace, self.coupler_timeout = parent, idle_grace, coupler_timeout
-        self.max_message_bytes, self.log, self.curve_server = max_message_bytes, log, curve_server
+        self.log, self.curve_server = log, curve_server
         self.bound = threading.Event()
         self.bind_error = None
-        self.stop_when_flushed = False
+        self.heartbeat_endpoint = None
+        self.stop = threading.Event()
         self.exit_reason = None
-        self.waiting = 0
+        self.heard = None            # when the coupler last said something (monotonic), None before it first did
+
+    def word(self) -> None:
+        """The coupler said something (a request on the request socket)."""
+        self.heard = time.monotonic()
 
     # ------------------------------------------------------------------------------------------ the thread
     def run(self) -> None:
         sock = self.ctx.socket(zmq.ROUTER)
-        set_socket_options(sock, self.max_message_bytes)
+        set_socket_options(sock, HEARTBEAT_MAX_MESSAGE_BYTES)
         if self.curve_server is not None:
             self.curve_server(sock)
-        monitor = sock.get_monitor_socket(_PeerWatch.EVENTS)
-        pair = self.ctx.socket(zmq.PAIR)
-        pair.setsockopt(zmq.LINGER, 0)
         try:
             try:
-                sock.bind(self.endpoint)
-                pair.connect(self.pair_address)
-            except zmq.ZMQError as e:
-                self.bind_error = str(e)
+                sock.bind(heartbeat_bind_address(self.endpoint))
+                self.heartbeat_endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT)
+            except (zmq.ZMQError, ValueError) as e:
+                self.bind_error = f"heartbeat socket: {e}"
                 return
             finally:
                 self.bound.set()
-            self._loop(sock, pair, _PeerWatch(monitor))
+            self._loop(sock)
         finally:
-            sock.disable_monitor()
-            monitor.close(linger=0)
-            pair.close(linger=0)
-            sock.close(linger=1000)  # lets the last reply (shutdown) leave
+            sock.close(linger=0)
 
-    def _loop(self, sock, pair, peers) -> None:
-        poller = zmq.Poller()
-        poller.register(sock, zmq.POLLIN)
-        poller.register(pair, zmq.POLLIN)
-        empty_since = heard = None
+    def _loop(self, sock) -> None:
+        empty_since = None
         tick = time.monotonic()
-        while True:
-            events = dict(poller.poll(_POLL_MS))
+        while not self.stop.is_set():
+            ready = sock.poll(_POLL_MS, zmq.POLLIN)
             now = time.monotonic()
-            if now - tick > _PAUSE_GAP and heard is not None:
-                heard = now   # this process was stopped (SIGSTOP, a sleeping host): nobody's silence to blame
+            if now - tick > _PAUSE_GAP and self.heard is not None:
+                self.heard = now   # this process was stopped (SIGSTOP, a sleeping host): nobody's silence to blame
             tick = now
-            if pair in events:
-                sock.send_multipart(pair.recv_multipart())
-                self.waiting -= 1
-            if sock in events:
-                heard = now
-                self._receive(sock, pair, sock.recv_multipart())
-            if self.stop_when_flushed and not self.waiting:
-                return
-            peers.update()
-            if peers.gone():
+            while ready and sock.poll(0, zmq.POLLIN):
+                envelope, body = _envelope(sock.recv_multipart())
+                self.heard = now
+                sock.send_multipart(envelope + [self.answer(body)])
+            self.peers.update()
+            if self.peers.gone():
                 empty_since = empty_since or now
                 if now - empty_since >= self.idle_grace:
                     return self._end("coupler disconnected; exiting")
             else:
                 empty_since = None
+            heard = self.heard
             if heard is not None and now - heard > self.coupler_timeout:
                 return self._end(f"no word from the coupler for {now - heard:.1f} s (its timeout is "
                                  f"{self.coupler_timeout:g} s); exiting")
             if self.parent is not None and not self.parent.alive():
                 return self._end(f"coupler process {self.parent.pid} is gone; exiting")
 
-    def _receive(self, sock, pair, frames: list[bytes]) -> None:
-        envelope, body = _envelope(frames)
-        if len(body) == 1 and len(body[0]) <= _SMALL:   # a heartbeat is small: answered here, at once
-            try:
-                req = wire.decode_request(body[0])
-            except wire.WireError:
-                req = None
-            if req is not None and req.op == "heartbeat":
-                sock.send_multipart(envelope + [self._heartbeat(req)])
-                return
-        if self.waiting >= self.MAX_WAITING:
-            sock.send_multipart(envelope + [wire.encode_error(None, wire.BUSY, f"{self.waiting} requests are "
-                                                              f"already waiting for this service")])
-            return
-        self.waiting += 1
-        pair.send_multipart(envelope + body)
+    def answer(self, body: list[bytes]) -> bytes:
+        """The reply to a message on the heartbeat socket: heartbeats only."""
+        if len(body) != 1:
+            return wire.encode_error(None, wire.BAD_MESSAGE, f"a request is one frame, got {len(body)}")
+        try:
+            req = wire.decode_request(body[0])
+        except wire.WireError as e:
+            return wire.encode_error(e.seq, e.code, str(e))
+        if req.op != "heartbeat":
+            return wire.encode_error(req.seq, wire.BAD_MESSAGE, f"the heartbeat endpoint answers 'heartbeat' "
+                                                                f"only, got {req.op!r}: send it to {self.endpoint}")
+        return self.heartbeat(req)
 
-    def _heartbeat(self, req) -> bytes:
-        """The answer to a heartbeat; its arguments (interval, coupler timeout) set how long this service waits
-        for word from the coupler."""
+    def heartbeat(self, req) -> bytes:
+        """The answer to a heartbeat (on either socket); its arguments (interval, coupler timeout) set how long
+        this service waits for word from the coupler."""
         args = req.args
         if len(args) > 2 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
                                     and 0 < a <= MAX_COUPLER_TIMEOUT for a in args):
@@ -439,6 +436,7 @@ class _Frontend(threading.Thread):
                                                                 f"{MAX_COUPLER_TIMEOUT:g}] s: interval, timeout")
         if len(args) == 2:
             self.coupler_timeout = max(float(args[1]), 2.0 * float(args[0]))
+        self.heard = time.monotonic()
         return wire.encode_reply(req.seq, self.service.activity())
 
     def _end(self, reason: str) -> None:
@@ -453,6 +451,17 @@ class _Frontend(threading.Thread):
             self.log(f"the participant is still inside '{self.service.current_op}'; ending the process")
             sys.stderr.flush()
             os._exit(0)
+
+
+def _small_heartbeat(body: list[bytes]):
+    """The request if `body` is a heartbeat (small: read only then), else None."""
+    if len(body) != 1 or len(body[0]) > _SMALL:
+        return None
+    try:
+        req = wire.decode_request(body[0])
+    except wire.WireError:
+        return None
+    return req if req.op == "heartbeat" else None
 
 
 def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
@@ -470,38 +479,51 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
     service = Service(kind, factory)
     ctx = context or zmq.Context.instance()
     guard = security.ServerGuard(ctx, keys) if keys is not None else None
-    pair_address = f"inproc://sphfsi-{kind}-service-{os.getpid()}-{id(service)}"
-    worker = ctx.socket(zmq.PAIR)
-    worker.setsockopt(zmq.LINGER, 0)
-    worker.bind(pair_address)
     parent = _ParentWatch(parent_pid, pdeathsig) if parent_pid else None
     cpu_share.set_run_root(parent_pid)   # the coupler and the other services take turns with this one
-    frontend = _Frontend(service, ctx, endpoint, pair_address, parent=parent, idle_grace=idle_grace,
-                         coupler_timeout=coupler_timeout, max_message_bytes=max_message_bytes, log=log,
-                         curve_server=guard.apply if guard is not None else None)
-    frontend.start()
+    sock = ctx.socket(zmq.ROUTER)
+    set_socket_options(sock, max_message_bytes)
+    sock.setsockopt(zmq.RCVHWM, MAX_WAITING)   # a flood waits in its sender, not in this process's memory
+    if guard is not None:
+        guard.apply(sock)
+    # the monitor is made here, with the socket, and read only by the watch thread from now on
+    monitor = sock.get_monitor_socket(_PeerWatch.EVENTS)
+    watch = None
     try:
-        frontend.bound.wait()
-        if frontend.bind_error is not None:
-            print(f"{kind} service: cannot bind {endpoint}: {frontend.bind_error}", file=sys.stderr, flush=True)
+        try:
+            sock.bind(endpoint)
+        except zmq.ZMQError as e:
+            print(f"{kind} service: cannot bind {endpoint}: {e}", file=sys.stderr, flush=True)
             return EXIT_BIND_FAILED
-        log(f"serving at {endpoint}")
-        while frontend.is_alive():
-            if not worker.poll(_POLL_MS, zmq.POLLIN):
+        watch = _Watch(service, ctx, endpoint, _PeerWatch(monitor), parent=parent, idle_grace=idle_grace,
+                       coupler_timeout=coupler_timeout, log=log,
+                       curve_server=guard.apply if guard is not None else None)
+        watch.start()
+        watch.bound.wait()
+        if watch.bind_error is not None:
+            print(f"{kind} service: cannot bind {endpoint}: {watch.bind_error}", file=sys.stderr, flush=True)
+            return EXIT_BIND_FAILED
+        service.heartbeat_endpoint = watch.heartbeat_endpoint
+        log(f"serving at {endpoint} (heartbeats at {watch.heartbeat_endpoint})")
+        while watch.is_alive():
+            if not sock.poll(_POLL_MS, zmq.POLLIN):
                 continue
-            frames = worker.recv_multipart()
-            envelope, body = _envelope(frames)
-            worker.send_multipart(envelope + [service.handle(body)])
+            envelope, body = _envelope(sock.recv_multipart())
+            watch.word()
+            beat = _small_heartbeat(body)
+            reply = watch.heartbeat(beat) if beat is not None else service.handle(body)
+            sock.send_multipart(envelope + [reply])
             if service.stopping:
                 log("shutdown requested")
-                frontend.stop_when_flushed = True
-                frontend.join()
                 return 0
-        return 0   # the frontend decided the coupler has gone (its log line says why)
+        return 0   # the watch thread decided the coupler has gone (its log line says why)
     finally:
-        frontend.stop_when_flushed = True
-        frontend.join(2.0)
-        worker.close(linger=0)
+        if watch is not None:
+            watch.stop.set()
+            watch.join(2.0)
+        sock.disable_monitor()
+        monitor.close(linger=0)
+        sock.close(linger=1000)  # lets the last reply (shutdown) leave
         if guard is not None:
             guard.stop()
 

@@ -1,4 +1,4 @@
-"""ZeroMQ socket options both ends of a service connection use.
+"""ZeroMQ socket options both ends of a service connection use, and where a service's heartbeats go.
 
 No ZMTP heartbeats: liveness is the protocol's own `heartbeat` (a thread on each side, docs/protocol.md), which
 tells a stopped or hung service from a busy one and lets a paused coupler keep its run. ZMTP's would close a
@@ -17,3 +17,34 @@ def set_socket_options(sock: zmq.Socket, max_message_bytes: int | None = None) -
     sock.setsockopt(zmq.LINGER, 0)
     if max_message_bytes is not None:
         sock.setsockopt(zmq.MAXMSGSIZE, int(max_message_bytes))
+
+
+# [bytes] a heartbeat request is a few dozen bytes: a peer sending more to the heartbeat endpoint is disconnected
+HEARTBEAT_MAX_MESSAGE_BYTES = 4096
+
+
+def heartbeat_bind_address(endpoint: str) -> str:
+    """Where a service serving `endpoint` binds its heartbeat socket: the same host on a port the system picks
+    (tcp), or the same path with `.heartbeat` added (ipc)."""
+    scheme, _, rest = endpoint.partition("://")
+    if scheme == "tcp":
+        return f"tcp://{rest.rsplit(':', 1)[0]}:*"
+    if scheme == "ipc":
+        return f"ipc://{rest}.heartbeat"
+    raise ValueError(f"no heartbeat address for endpoint {endpoint!r} (tcp:// or ipc:// only)")
+
+
+def heartbeat_address(endpoint: str, bound: str) -> str:
+    """The address a client that reached a service at `endpoint` sends heartbeats to, from the heartbeat
+    endpoint the service reports it bound (`bound`): for tcp the client's own host for the service (the service
+    may have bound a wildcard address) with the bound port."""
+    scheme, _, rest = endpoint.partition("://")
+    b_scheme, _, b_rest = bound.partition("://")
+    if scheme != b_scheme:
+        raise ValueError(f"heartbeat endpoint {bound!r} does not match the service's {endpoint!r}")
+    if scheme == "tcp":
+        port = b_rest.rsplit(":", 1)[-1]
+        if not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"heartbeat endpoint {bound!r}: no port")
+        return f"tcp://{rest.rsplit(':', 1)[0]}:{port}"
+    return heartbeat_bind_address(endpoint)   # ipc: the path is the client's own to derive

@@ -12,6 +12,7 @@ import pytest
 import zmq
 
 from sphfsi.core.protocol import wire
+from sphfsi.core.protocol.sockets import heartbeat_address
 from sphfsi.coupler.launcher import free_loopback_port
 
 from support.paths import PLATE, ROOT
@@ -167,16 +168,26 @@ def test_heartbeats_are_answered_while_the_participant_computes(tmp_path):
     _, raw = load_case(PLATE, ["numerics.dx=0.005"])
     source = PLATE.name
     sock = _raw_client(endpoint)
+    beats = None
     try:
+        sock.send(wire.encode_request(0, "handshake", []))
+        bound = wire.decode_reply(sock.recv()).result["heartbeat_endpoint"]
+        beats = _raw_client(heartbeat_address(endpoint, bound))   # the watch thread's socket
         sock.send(wire.encode_request(1, "initialise", [raw, source]))
         assert wire.decode_reply(sock.recv()).ok
         sock.send(wire.encode_request(2, "advance", [0.01]))   # hangs
         time.sleep(1.0)
-        sock.send(wire.encode_request(3, "heartbeat", []))
-        beat = wire.decode_reply(sock.recv()).result
+        beats.send(wire.encode_request(3, "heartbeat", []))
+        beat = wire.decode_reply(beats.recv()).result
         assert beat["state"] == "working" and beat["op"] == "advance" and beat["for"] >= 0.9
         assert beat["pid"] == service.pid
+        # the heartbeat endpoint takes nothing else
+        beats.send(wire.encode_request(4, "handshake", []))
+        refused = wire.decode_reply(beats.recv())
+        assert refused.error["code"] == wire.BAD_MESSAGE and "answers 'heartbeat' only" in refused.error["message"]
     finally:
         sock.close()
+        if beats is not None:
+            beats.close()
     service.wait(timeout=20)
     assert "still inside 'advance'; ending the process" in service.stderr.read()
