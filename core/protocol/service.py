@@ -105,6 +105,16 @@ def _thread_use() -> dict | None:
     return None if threads is None else threads.thread_governor().summary()
 
 
+def _one_request(frames: list[bytes]):
+    """(the request, None) for a message of one frame holding a request, else (None, the error reply)."""
+    if len(frames) != 1:
+        return None, wire.encode_error(None, wire.BAD_MESSAGE, f"a request is one frame, got {len(frames)}")
+    try:
+        return wire.decode_request(frames[0]), None
+    except wire.WireError as e:
+        return None, wire.encode_error(e.seq, e.code, str(e))
+
+
 class _BatchItemFailed(Exception):
     def __init__(self, op: str, index: int, cause: Exception, done: list):
         super().__init__(str(cause))
@@ -137,12 +147,9 @@ class Service:
                 "for": time.monotonic() - since if working else 0.0, "served": self.served, "pid": os.getpid()}
 
     def handle(self, frames: list[bytes]) -> bytes:
-        if len(frames) != 1:
-            return wire.encode_error(None, wire.BAD_MESSAGE, f"a request is one frame, got {len(frames)}")
-        try:
-            req = wire.decode_request(frames[0])
-        except wire.WireError as e:
-            return wire.encode_error(e.seq, e.code, str(e))
+        req, refusal = _one_request(frames)
+        if refusal is not None:
+            return refusal
         self.current_op, self.current_since, self.working = req.op, time.monotonic(), True
         try:
             start = time.perf_counter()
@@ -415,12 +422,9 @@ class _Watch(threading.Thread):
 
     def answer(self, body: list[bytes]) -> bytes:
         """The reply to a message on the heartbeat socket: heartbeats only."""
-        if len(body) != 1:
-            return wire.encode_error(None, wire.BAD_MESSAGE, f"a request is one frame, got {len(body)}")
-        try:
-            req = wire.decode_request(body[0])
-        except wire.WireError as e:
-            return wire.encode_error(e.seq, e.code, str(e))
+        req, refusal = _one_request(body)
+        if refusal is not None:
+            return refusal
         if req.op != "heartbeat":
             return wire.encode_error(req.seq, wire.BAD_MESSAGE, f"the heartbeat endpoint answers 'heartbeat' "
                                                                 f"only, got {req.op!r}: send it to {self.endpoint}")
