@@ -62,6 +62,16 @@ def sample(participant, times) -> tuple[list, Exception | None]:
     return results, None
 
 
+def advance_through(participant, times) -> list:
+    """Advance `participant` through `times` in order, reading its interface kinematics at each:
+    [(steps, (positions, velocities))]. A participant that does this in one go (a service: one round trip) is
+    asked to; the participant sees the same calls in the same order either way."""
+    through = getattr(participant, "advance_through", None)
+    if through is not None:
+        return through(times)
+    return [(participant.advance(t), participant.interface_kinematics()) for t in times]
+
+
 class _Sampling:
     """advance_sampled(times, reached): advance through the instants `times` (probe and output instants), calling
     reached(t, steps, row) at each, `row` being the probe row then; a coupled scheme exchanges with its
@@ -307,10 +317,8 @@ class Implicit(_Coupled):
             steps += sum(fluid.advance(t_next).values())
             loads = fluid.interface_loads()
             solid.set_interface_loads(loads)
-            steps += sum(solid.advance(t_mid).values())
-            x_mid, _ = solid.interface_kinematics()
-            steps += sum(solid.advance(t_next).values())
-            x_t, _ = solid.interface_kinematics()
+            (mid_steps, (x_mid, _)), (end_steps, (x_t, _)) = advance_through(solid, [t_mid, t_next])
+            steps += sum(mid_steps.values()) + sum(end_steps.values())
             u_t = (x_t - x_mid) / (t_next - t_mid)      # the late-window velocity (module docstring)
             return np.concatenate([x_t.ravel(), scale * u_t.ravel()])
 

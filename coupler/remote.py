@@ -443,6 +443,34 @@ class RemoteParticipant:
                     return done, failure
         return done, None
 
+    def advance_through(self, times) -> list:
+        """Advance through `times`, the interface kinematics read at each, in one round trip (the implicit
+        scheme's solid, to the window's middle and its end): [(steps, (positions, velocities))]. The last
+        kinematics, and the other answers an advance brings, are then answered here until the next state change.
+        A participant failure is raised as advance() raises it."""
+        times = [float(t) for t in times]
+        if not times:
+            return []
+        self._answers.clear()
+        first = len(self._pending)   # held-back setters go first
+        fetched = [q for q in self._fetched if q != "interface_kinematics"]
+        if first + 2 * len(times) + len(fetched) > wire.MAX_BATCH_ITEMS:
+            raise ValueError(f"advance_through: {len(times)} instants do not fit one batch")
+        items = self._pending + [item for t in times for item in (["advance", [t]], ["interface_kinematics", []])]
+        items += [[q, []] for q in fetched]
+        self._pending = []
+        results, error = self._send_batch(items, first, "long", kept=len(fetched))
+        if error is not None:
+            raise_error(error, self.who, self.endpoint, "advance")
+        answers = [r[0] for r in results[first:first + 2 * len(times)]]
+        done = [(answers[k], tuple(answers[k + 1])) for k in range(0, len(answers), 2)]
+        self._answers["interface_kinematics"] = [list(done[-1][1]), 0.0]   # its time is accounted already
+        for q, (value, b) in zip(fetched, results[first + 2 * len(times):]):
+            self._answers[q] = [value, float(b)]
+        if "interface_kinematics" not in self._fetched:
+            self._fetched.append("interface_kinematics")
+        return done
+
     # ------------------------------------------------------------------------------- participant operations
     # (the others are made from the contract below the class)
     def thread_use(self) -> dict | None:

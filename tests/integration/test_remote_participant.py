@@ -65,6 +65,16 @@ def calls(solid_service, plate):
         local.advance(0.008)
         got["probes at 0.008"] = np.asarray(local.probe_values()), first[0]
 
+        # two advances and the kinematics at each in one round trip, as advance() and interface_kinematics() give
+        # them; the last kinematics are then answered without a round trip
+        before = remote.transport_stats()["requests"]
+        through = (0.0085, 0.009)
+        got["advance_through"] = ([(local.advance(t), local.interface_kinematics()) for t in through],
+                                  remote.advance_through(through))
+        got["advance_through requests"] = remote.transport_stats()["requests"] - before
+        got["kinematics after advance_through"] = local.interface_kinematics(), remote.interface_kinematics()
+        got["requests after the kinematics"] = remote.transport_stats()["requests"] - before
+
         # ValueError in the participant -> bad input; the held-back setter is reported by the request it went with
         remote.set_interface_loads(np.ones((n + 3, 2)))
         try:
@@ -133,6 +143,15 @@ def test_remote_advance_after_restore_repeats_probes_and_fields(calls):
 
 def test_remote_advance_from_the_saved_state_is_the_in_process_one(calls):
     _assert_same(*calls["probes at 0.008"])
+
+
+def test_remote_advance_through_answers_as_the_advances_and_kinematics_in_process(calls):
+    _assert_same(*calls["advance_through"])
+    _assert_same(*calls["kinematics after advance_through"])
+
+
+def test_remote_advance_through_is_one_round_trip_and_brings_the_last_kinematics(calls):
+    assert calls["advance_through requests"] == 1 and calls["requests after the kinematics"] == 1
 
 
 def test_value_error_in_the_participant_is_bad_input_reported_with_the_held_back_setter(calls):
