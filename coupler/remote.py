@@ -13,8 +13,9 @@ is asked, or in which order: the calls that answer nothing (set_interface_loads,
 restore) are held back and sent in one `batch` with the next request, and an `advance` brings back in the same
 batch the interface answers the coupler asks next (interface kinematics or loads, the fluid's time step: those it
 has asked for once, so a fluid without a structure is never asked for loads), which are then answered locally
-until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7, an implicit
-iteration 3 instead of 10. An error in a held-back call (a setter's bad argument) is reported by the request it
+until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7; an implicit
+iteration 2 instead of 10, since advance_through() sends the solid's two advances of an evaluation, each with the
+interface kinematics after it, in one batch. An error in a held-back call (a setter's bad argument) is reported by the request it
 went with.
 
 The constructor does the handshake: it checks the protocol version and the service's kind and learns the
