@@ -358,11 +358,11 @@ class _Watch(threading.Thread):
     docs/benchmarks.md)."""
 
     def __init__(self, service: "Service", ctx: zmq.Context, endpoint: str, peers: "_PeerWatch", *, parent,
-                 idle_grace: float, coupler_timeout: float, log, curve_server=None):
+                 idle_grace: float, coupler_timeout: float, log, curve_server=None, heartbeat_port=None):
         super().__init__(name=f"{service.kind}-service-watch", daemon=True)
         self.service, self.ctx, self.endpoint, self.peers = service, ctx, endpoint, peers
         self.parent, self.idle_grace, self.coupler_timeout = parent, idle_grace, coupler_timeout
-        self.log, self.curve_server = log, curve_server
+        self.log, self.curve_server, self.heartbeat_port = log, curve_server, heartbeat_port
         self.bound = threading.Event()
         self.bind_error = None
         self.heartbeat_endpoint = None
@@ -382,7 +382,7 @@ class _Watch(threading.Thread):
             self.curve_server(sock)
         try:
             try:
-                sock.bind(heartbeat_bind_address(self.endpoint))
+                sock.bind(heartbeat_bind_address(self.endpoint, self.heartbeat_port))
                 self.heartbeat_endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT)
             except (zmq.ZMQError, ValueError) as e:
                 self.bind_error = f"heartbeat socket: {e}"
@@ -471,11 +471,12 @@ def _small_heartbeat(body: list[bytes]):
 def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
           idle_grace: float = DEFAULT_IDLE_GRACE, pdeathsig: bool = True, quiet: bool = False,
           context: zmq.Context | None = None, coupler_timeout: float = DEFAULT_COUPLER_TIMEOUT,
-          max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, keys=None) -> int:
+          max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, keys=None, heartbeat_port: int | None = None) -> int:
     """Serve one `kind` participant built by `factory(case, source)` at `endpoint` (see the module docstring).
     Returns the exit status: 0 after shutdown, 0 when the coupler has gone (connections, silence or parent
-    process), EXIT_BIND_FAILED when the endpoint cannot be bound. `keys` (security.ServerKeys): CurveZMQ, only
-    the allowed client keys admitted."""
+    process), EXIT_BIND_FAILED when the endpoint (or the heartbeat port) cannot be bound. `keys`
+    (security.ServerKeys): CurveZMQ, only the allowed client keys admitted. `heartbeat_port`: the heartbeat
+    endpoint's port (tcp; default: one the system picks)."""
     def log(message):
         if not quiet:
             print(f"{kind} service [{os.getpid()}]: {message}", file=sys.stderr, flush=True)
@@ -501,7 +502,7 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
             return EXIT_BIND_FAILED
         watch = _Watch(service, ctx, endpoint, _PeerWatch(monitor), parent=parent, idle_grace=idle_grace,
                        coupler_timeout=coupler_timeout, log=log,
-                       curve_server=guard.apply if guard is not None else None)
+                       curve_server=guard.apply if guard is not None else None, heartbeat_port=heartbeat_port)
         watch.start()
         watch.bound.wait()
         if watch.bind_error is not None:
@@ -561,6 +562,9 @@ def add_serve_arguments(ap: argparse.ArgumentParser) -> None:
                          "DIR/server.key_secret); with --allow")
     ap.add_argument("--allow", action="append", default=[], metavar="CLIENT_PUBLIC_KEY_FILE",
                     help="a client public key file (DIR/client.key) admitted under --curve-secret (repeatable)")
+    ap.add_argument("--heartbeat-port", type=int, default=None, metavar="PORT",
+                    help="port of the heartbeat endpoint on the same host (tcp; default: one the system picks; the "
+                         "handshake tells the coupler), e.g. to open in a firewall beside the endpoint's")
     ap.add_argument("--insecure", action="store_true",
                     help="allow binding an address other hosts can reach without CURVE (warns)")
     add_threads_argument(ap)
@@ -596,6 +600,12 @@ def run_serve(kind: str, factory, args) -> int:
     except (security.KeyError_, ValueError) as e:
         print(f"{kind} service: error: {e}", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
+    if args.heartbeat_port is not None:
+        try:
+            heartbeat_bind_address(args.endpoint, args.heartbeat_port)
+        except ValueError as e:
+            print(f"{kind} service: error: --heartbeat-port: {e}", file=sys.stderr, flush=True)
+            return EXIT_BAD_INPUT
     refusal = security.check_bind(args.endpoint, keys is not None, args.insecure)
     if refusal:
         print(f"{kind} service: error: {refusal}", file=sys.stderr, flush=True)
@@ -606,6 +616,6 @@ def run_serve(kind: str, factory, args) -> int:
     try:
         return serve(kind, args.endpoint, factory, parent_pid=args.parent_pid, idle_grace=args.idle_grace,
                      pdeathsig=not args.no_pdeathsig, quiet=args.quiet, coupler_timeout=args.coupler_timeout,
-                     max_message_bytes=args.max_message_bytes, keys=keys)
+                     max_message_bytes=args.max_message_bytes, keys=keys, heartbeat_port=args.heartbeat_port)
     except KeyboardInterrupt:
         return 130

@@ -23,12 +23,14 @@ def set_socket_options(sock: zmq.Socket, max_message_bytes: int | None = None) -
 HEARTBEAT_MAX_MESSAGE_BYTES = 4096
 
 
-def heartbeat_bind_address(endpoint: str) -> str:
-    """Where a service serving `endpoint` binds its heartbeat socket: the same host on a port the system picks
-    (tcp), or the same path with `.heartbeat` added (ipc)."""
+def heartbeat_bind_address(endpoint: str, port: int | None = None) -> str:
+    """Where a service serving `endpoint` binds its heartbeat socket: the same host on `port`, or on a port the
+    system picks (tcp), or the same path with `.heartbeat` added (ipc; `port` must be None)."""
     scheme, _, rest = endpoint.partition("://")
+    if port is not None and (scheme != "tcp" or not 0 < port < 65536):
+        raise ValueError(f"a heartbeat port ({port}) needs a tcp endpoint and 1 to 65535, got {endpoint!r}")
     if scheme == "tcp":
-        return f"tcp://{rest.rsplit(':', 1)[0]}:*"
+        return f"tcp://{rest.rsplit(':', 1)[0]}:{'*' if port is None else port}"
     if scheme == "ipc":
         return f"ipc://{rest}.heartbeat"
     raise ValueError(f"no heartbeat address for endpoint {endpoint!r} (tcp:// or ipc:// only)")

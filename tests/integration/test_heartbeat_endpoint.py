@@ -100,3 +100,37 @@ def test_a_heartbeat_endpoint_a_client_cannot_use_is_refused(endpoint, bound, me
 
 def test_a_wildcard_bind_is_reached_at_the_clients_host():
     assert heartbeat_address("tcp://10.0.0.5:5601", "tcp://0.0.0.0:40123") == "tcp://10.0.0.5:40123"
+
+
+def test_a_heartbeat_port_given_on_the_command_line_is_the_one_bound():
+    from sphfsi.coupler.launcher import free_loopback_port
+    port, beat_port = free_loopback_port(), free_loopback_port()
+    endpoint = f"tcp://127.0.0.1:{port}"
+    service = subprocess.Popen([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint,
+                                "--heartbeat-port", str(beat_port), "--quiet"])
+    try:
+        main = raw_socket(endpoint)
+        bound = ask(main, req(1, "handshake"))["ok"]["heartbeat_endpoint"]
+        assert bound == f"tcp://127.0.0.1:{beat_port}"
+        beat = raw_socket(bound)
+        assert ask(beat, req(2, "heartbeat"))["ok"]["pid"] == service.pid
+        ask(main, req(3, "shutdown"))
+        main.close(linger=0)
+        beat.close(linger=0)
+        assert gone_within(service.pid, 20)
+    finally:
+        if service.poll() is None:
+            service.kill()
+        service.wait(10)
+
+
+@pytest.mark.parametrize("endpoint, port", [("tcp://127.0.0.1:{free}", "0"), ("tcp://127.0.0.1:{free}", "70000"),
+                                            ("ipc:///tmp/sphfsi-test-heartbeat", "5999")])
+def test_a_heartbeat_port_that_cannot_be_used_is_refused_in_one_line(endpoint, port):
+    from sphfsi.coupler.launcher import free_loopback_port
+    endpoint = endpoint.format(free=free_loopback_port())
+    done = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint,
+                           "--heartbeat-port", port], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1].startswith("solid service: error: --heartbeat-port: a heartbeat "
+                                                           f"port ({port}) needs a tcp endpoint and 1 to 65535")
