@@ -8,8 +8,9 @@
 Every quarter of `interval` the thread sends a `heartbeat` request (docs/protocol.md) carrying the interval and
 `coupler_timeout` (how long the service may go without word from this coupler before it gives up), to the
 service's heartbeat endpoint (the handshake's). The service's watch thread answers at once, also while its
-participant computes, so an answer missing for two intervals means the service process is stopped (SIGSTOP), hung with the interpreter held, or unreachable; a
-service that computes but never finishes is the advance timeout's business (RemoteParticipant).
+participant computes, so an answer missing for two intervals means the service process is stopped (SIGSTOP), hung
+with the interpreter held, or unreachable; a service that computes but never finishes is the advance timeout's
+business (RemoteParticipant).
 
 A coupler that was itself stopped blames nobody for the silence: after a gap in its own ticking the count
 starts again (a laptop's sleep stops both sides' monotonic clocks alike).

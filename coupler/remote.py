@@ -15,8 +15,8 @@ batch the interface answers the coupler asks next (interface kinematics or loads
 has asked for once, so a fluid without a structure is never asked for loads), which are then answered locally
 until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7; an implicit
 iteration 2 instead of 10, since advance_through() sends the solid's two advances of an evaluation, each with the
-interface kinematics after it, in one batch. An error in a held-back call (a setter's bad argument) is reported by the request it
-went with.
+interface kinematics after it, in one batch. An error in a held-back call (a setter's bad argument) is reported
+by the request it went with.
 
 The constructor does the handshake: it checks the protocol version and the service's kind and learns the
 service's capabilities; operations the participant behind the service lacks are hidden (hasattr(p, "status")
