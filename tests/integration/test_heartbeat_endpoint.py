@@ -69,23 +69,31 @@ def test_a_message_larger_than_a_heartbeat_drops_only_its_connection(solid_servi
         main.close(linger=0)
 
 
-def test_an_ipc_service_answers_heartbeats_beside_its_path(tmp_path):
-    endpoint = f"ipc://{tmp_path}/solid"
-    service = subprocess.Popen([sys.executable, "-m", "sphfsi.solid_service", "--endpoint", endpoint, "--quiet"])
+def _heartbeats_of_a_service_started_with(endpoint, *options) -> str:
+    """Start a solid service by hand at `endpoint` with `options`, check that its heartbeat endpoint (the
+    handshake's) answers with its pid, shut it down; returns that heartbeat endpoint."""
+    service = subprocess.Popen([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint, *options,
+                                "--quiet"])
     try:
         main = raw_socket(endpoint)
         bound = ask(main, req(1, "handshake"))["ok"]["heartbeat_endpoint"]
-        assert heartbeat_address(endpoint, bound) == heartbeat_bind_address(endpoint) == f"{endpoint}.heartbeat"
-        beat = raw_socket(f"{endpoint}.heartbeat")
+        beat = raw_socket(heartbeat_address(endpoint, bound))
         assert ask(beat, req(2, "heartbeat"))["ok"]["pid"] == service.pid
         assert ask(main, req(3, "shutdown"))["ok"] is None
         main.close(linger=0)
         beat.close(linger=0)
         assert gone_within(service.pid, 20)
+        return bound
     finally:
         if service.poll() is None:
             service.kill()
         service.wait(10)
+
+
+def test_an_ipc_service_answers_heartbeats_beside_its_path(tmp_path):
+    endpoint = f"ipc://{tmp_path}/solid"
+    bound = _heartbeats_of_a_service_started_with(endpoint)
+    assert heartbeat_address(endpoint, bound) == heartbeat_bind_address(endpoint) == f"{endpoint}.heartbeat"
 
 
 @pytest.mark.parametrize("endpoint, bound, message", [
@@ -105,24 +113,8 @@ def test_a_wildcard_bind_is_reached_at_the_clients_host():
 def test_a_heartbeat_port_given_on_the_command_line_is_the_one_bound():
     from sphfsi.coupler.launcher import free_loopback_port
     port, beat_port = free_loopback_port(), free_loopback_port()
-    endpoint = f"tcp://127.0.0.1:{port}"
-    service = subprocess.Popen([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint,
-                                "--heartbeat-port", str(beat_port), "--quiet"])
-    try:
-        main = raw_socket(endpoint)
-        bound = ask(main, req(1, "handshake"))["ok"]["heartbeat_endpoint"]
-        assert bound == f"tcp://127.0.0.1:{beat_port}"
-        beat = raw_socket(bound)
-        assert ask(beat, req(2, "heartbeat"))["ok"]["pid"] == service.pid
-        ask(main, req(3, "shutdown"))
-        main.close(linger=0)
-        beat.close(linger=0)
-        assert gone_within(service.pid, 20)
-    finally:
-        if service.poll() is None:
-            service.kill()
-        service.wait(10)
-
+    bound = _heartbeats_of_a_service_started_with(f"tcp://127.0.0.1:{port}", "--heartbeat-port", str(beat_port))
+    assert bound == f"tcp://127.0.0.1:{beat_port}"
 
 @pytest.mark.parametrize("endpoint, port", [("tcp://127.0.0.1:{free}", "0"), ("tcp://127.0.0.1:{free}", "70000"),
                                             ("ipc:///tmp/sphfsi-test-heartbeat", "5999")])
