@@ -50,7 +50,6 @@ DEFAULT_COUPLER_TIMEOUT = 120.0
 MAX_COUPLER_TIMEOUT = 7 * 24 * 3600.0
 _PAUSE_GAP = 2.0               # [s] a gap this long in the service's own loop means the service itself was stopped
 _STUCK_EXIT_WAIT = 2.0         # [s] for the participant to finish its operation once the coupler has gone
-_SMALL = 512                   # [bytes] heartbeats are smaller than this
 EXIT_BIND_FAILED = 4           # exit status of a service that cannot bind its endpoint
 _POLL_MS = 200
 MAX_WAITING = 8                # requests queued per connection for the participant
@@ -148,8 +147,10 @@ class Service:
 
     def handle(self, frames: list[bytes]) -> bytes:
         req, refusal = _one_request(frames)
-        if refusal is not None:
-            return refusal
+        return refusal if refusal is not None else self.answer(req)
+
+    def answer(self, req) -> bytes:
+        """The reply to a decoded request."""
         self.current_op, self.current_since, self.working = req.op, time.monotonic(), True
         try:
             start = time.perf_counter()
@@ -457,17 +458,6 @@ class _Watch(threading.Thread):
             os._exit(0)
 
 
-def _small_heartbeat(body: list[bytes]):
-    """The request if `body` is a heartbeat (small: read only then), else None."""
-    if len(body) != 1 or len(body[0]) > _SMALL:
-        return None
-    try:
-        req = wire.decode_request(body[0])
-    except wire.WireError:
-        return None
-    return req if req.op == "heartbeat" else None
-
-
 def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
           idle_grace: float = DEFAULT_IDLE_GRACE, pdeathsig: bool = True, quiet: bool = False,
           context: zmq.Context | None = None, coupler_timeout: float = DEFAULT_COUPLER_TIMEOUT,
@@ -515,8 +505,9 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
                 continue
             envelope, body = _envelope(sock.recv_multipart())
             watch.word()
-            beat = _small_heartbeat(body)
-            reply = watch.heartbeat(beat) if beat is not None else service.handle(body)
+            req, reply = _one_request(body)   # read once: a heartbeat here is the watch thread's to answer
+            if reply is None:
+                reply = watch.heartbeat(req) if req.op == "heartbeat" else service.answer(req)
             sock.send_multipart(envelope + [reply])
             if service.stopping:
                 log("shutdown requested")
