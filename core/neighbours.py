@@ -46,28 +46,40 @@ def _bin_sources(src, radius, x0, y0, nx, ny):
 
 
 @nb.njit(cache=True, inline="always")
-def _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, out, k, limit):
+def _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, out, k, limit, spare):
     """Visit the sources within radius of query particle a (cell_src: the source positions in cell order);
-    write the first `limit` of them to out[k:]. Returns their count."""
+    write the first `limit` of them to out[k:]. Returns their count.
+
+    The three cells of a row of the 3 x 3 block around the particle's cell are consecutive in cell order, so
+    each row is one run of sources. With `spare`, out[k + limit] is room the caller does not read: every
+    candidate is written and the count advances only for those within radius, a test without a branch (the
+    fluid's own search at the dam break: 1.27 -> 0.73 ms; the branch is taken for about 2 candidates in 5, the
+    worst case for its prediction). Without it only neighbours are written (a list written in place)."""
     r2 = radius * radius
     qx = query[a, 0]
     qy = query[a, 1]
     cx = int(math.floor((qx - x0) / radius))
     cy = int(math.floor((qy - y0) / radius))
+    jx0 = max(cx - 1, 0)
+    jx1 = min(cx + 2, nx)
     m = 0
+    if jx1 <= jx0:       # beyond the grid's sides (a query set wider than the sources)
+        return m
     for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
-        for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
-            c = jy * nx + jx
-            for s in range(cell_start[c], cell_start[c + 1]):
-                dx = qx - cell_src[s, 0]
-                dy = qy - cell_src[s, 1]
-                if dx * dx + dy * dy < r2:
-                    b = order[s]
-                    if exclude_self and b == a:
-                        continue
-                    if m < limit:
-                        out[k + m] = b
-                    m += 1
+        row = jy * nx
+        for s in range(cell_start[row + jx0], cell_start[row + jx1]):
+            dx = qx - cell_src[s, 0]
+            dy = qy - cell_src[s, 1]
+            b = order[s]
+            near = dx * dx + dy * dy < r2 and not (exclude_self and b == a)
+            if spare:
+                if m <= limit:
+                    out[k + m] = b
+                m += near
+            elif near:
+                if m < limit:
+                    out[k + m] = b
+                m += 1
     return m
 
 
@@ -86,10 +98,11 @@ def _search(query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self)
         cell_src[s, 0] = src[order[s], 0]
         cell_src[s, 1] = src[order[s], 1]
     counts = np.zeros(nq + 1, dtype=np.int64)
-    first = np.empty(nq * _FIRST_PASS, dtype=np.int64)
+    width = _FIRST_PASS + 1     # a list's room and the spare slot of the branch-free scan
+    first = np.empty(nq * width, dtype=np.int64)
     for a in nb.prange(nq):
         counts[a + 1] = _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, first,
-                              a * _FIRST_PASS, _FIRST_PASS)
+                              a * width, _FIRST_PASS, True)
     for a in range(nq):
         counts[a + 1] += counts[a]
     nbrs = np.empty(counts[nq], dtype=np.int64)
@@ -97,9 +110,10 @@ def _search(query, src, radius, x0, y0, nx, ny, cell_start, order, exclude_self)
         m = counts[a + 1] - counts[a]
         if m <= _FIRST_PASS:
             for j in range(m):
-                nbrs[counts[a] + j] = first[a * _FIRST_PASS + j]
-        else:
-            _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, nbrs, counts[a], m)
+                nbrs[counts[a] + j] = first[a * width + j]
+        else:   # in place: a spare slot would be the next particle's first
+            _scan(a, query, cell_src, radius, x0, y0, nx, ny, cell_start, order, exclude_self, nbrs, counts[a], m,
+                  False)
     return counts, nbrs
 
 
