@@ -43,6 +43,7 @@ from sphfsi.fluid_service.free_surface import ppe_weights  # noqa: E402
 from sphfsi.fluid_service.operators import divergence, position_divergence  # noqa: E402
 from sphfsi.fluid_service.ppe import PressureSolver, build_matrix  # noqa: E402
 from sphfsi.core.geometry import lattice_block, wall_layers  # noqa: E402
+from sphfsi.core.kernel import pair_gradients  # noqa: E402
 from sphfsi.core.neighbours import neighbour_lists  # noqa: E402
 
 RHO = 1000.0
@@ -76,7 +77,9 @@ def neighbour_blocks(fluid, wall, h):
     fw = neighbour_lists(fluid, 2 * h, wall)
     wf = neighbour_lists(wall, 2 * h, fluid)
     ww = neighbour_lists(wall, 2 * h)
-    return [(0, 0, *ff), (0, 1, *fw), (1, 0, *wf), (1, 1, *ww)]
+    sets = [fluid, wall]
+    return [(q, s, off, nb, pair_gradients(sets[q], sets[s], off, nb, h))
+            for q, s, (off, nb) in ((0, 0, ff), (0, 1, fw), (1, 0, wf), (1, 1, ww))]
 
 
 def problem(n, rng, repeats=1):
@@ -86,8 +89,8 @@ def problem(n, rng, repeats=1):
     pos = [fluid, wall]
 
     div_r = np.zeros(len(fluid))
-    for q, s, off, nb in blocks[:2]:
-        position_divergence(pos[q], pos[s], vol[s], off, nb, h, div_r)
+    for q, s, off, nb, g in blocks[:2]:
+        position_divergence(pos[q], pos[s], vol[s], off, nb, g, div_r)
     alpha = np.concatenate([ppe_weights(div_r), np.ones(len(wall))])
 
     dt = 0.25 * h / np.sqrt(2 * G)
@@ -97,8 +100,8 @@ def problem(n, rng, repeats=1):
     u = [u_f, u_w]
     div_u = [np.zeros(len(fluid)), np.zeros(len(wall))]
     plain = [np.broadcast_to(np.eye(2), (len(p), 2, 2)).copy() for p in pos]  # uncorrected Eq. 7
-    for q, s, off, nb in blocks:
-        divergence(pos[q], u[q], plain[q], pos[s], u[s], vol[s], off, nb, h, div_u[q])
+    for q, s, off, nb, g in blocks:
+        divergence(pos[q], u[q], plain[q], pos[s], u[s], vol[s], off, nb, g, div_u[q])
     b = alpha * (-RHO * np.concatenate(div_u) / dt)
     return pos, vol, blocks, alpha, b, h, t_nbr
 

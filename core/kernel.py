@@ -71,6 +71,24 @@ def pair_kernels(pos, offsets, neighbours, h):
     return wab, gab
 
 
+@nb.njit(cache=True, parallel=True, nogil=True)
+def pair_gradients(pos_a, pos_b, offsets, neighbours, h):
+    """gradW_ab (w.r.t. the query particle a) of every pair of a CSR neighbour list of query set pos_a into source
+    set pos_b (pos_b may be pos_a): (npairs, 2), row k for pair k. What the fluid's operators read instead of
+    evaluating the kernel in each of their passes (fluid_service/operators.py)."""
+    n = offsets.shape[0] - 1
+    grad = np.empty((neighbours.shape[0], 2))
+    for a in nb.prange(n):
+        xa = pos_a[a, 0]
+        ya = pos_a[a, 1]
+        for k in range(offsets[a], offsets[a + 1]):
+            b = neighbours[k]
+            gx, gy = grad_w(xa - pos_b[b, 0], ya - pos_b[b, 1], h)
+            grad[k, 0] = gx
+            grad[k, 1] = gy
+    return grad
+
+
 def self_value(h: float) -> float:
     """W(0, h): the particle's own contribution to kernel sums (neighbour lists exclude self)."""
     return _NORM_2D / (h * h) * 2.0 / 3.0

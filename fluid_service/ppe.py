@@ -29,7 +29,6 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from sphfsi.core.kernel import grad_w
 from sphfsi.core.neighbours import bucket_offsets
 
 from . import multigrid
@@ -44,11 +43,11 @@ class PPEError(RuntimeError):
 # --------------------------------------------------------------------------------------------- assembly
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, h, row_offset, col_offset, rows, cols, vals, start):
+def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, grad, h, row_offset, col_offset, rows, cols, vals, start):
     """Off-diagonal COO triplets of Eq. 12 for query set a against source set b.
 
     Pair k of the CSR neighbour list (offsets, nbrs) (from neighbour_lists(pos_a, 2h, pos_b), or of a set
-    against itself) is written at index start + k: row row_offset + a, column col_offset + b, value
+    against itself; grad its kernel gradients, kernel.pair_gradients) is written at index start + k: row row_offset + a, column col_offset + b, value
     -k_ab = 2 V_b (r_ab . grad_a W_ab) / (r_ab^2 + eta^2) <= 0. These are the UNWEIGHTED entries of -lap; the
     diagonal is minus their row sum (build_matrix takes it with np.bincount before applying alpha).
     Returns start + number of pairs, the next free slot.
@@ -62,7 +61,8 @@ def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, h, row_offset, col_of
             b = nbrs[k]
             dx = xa - pos_b[b, 0]
             dy = ya - pos_b[b, 1]
-            gx, gy = grad_w(dx, dy, h)
+            gx = grad[k, 0]
+            gy = grad[k, 1]
             j = start + k
             rows[j] = row_offset + a
             cols[j] = col_offset + b
@@ -80,8 +80,9 @@ def matrix_triplets(blocks, positions, volumes, h, alpha=None):
     """The PPE matrix over several particle sets as (rows, cols, vals, n): the off-diagonal entries of every
     block's pairs in the blocks' and pairs' order, then the n diagonal entries in row order.
 
-    blocks     list of (query set index, source set index, offsets, nbrs), each CSR list from
+    blocks     list of (query set index, source set index, offsets, nbrs, grad), each CSR list from
                neighbour_lists(positions[q], 2h, positions[s]) (or neighbour_lists(positions[q], 2h) for q == s)
+               with its pairs' kernel gradients pair_gradients(positions[q], positions[s], offsets, nbrs, h)
     positions  list of (n_i, 2) arrays, one per set; the global unknown of particle j of set i is
                sum(n_0 .. n_{i-1}) + j
     volumes    list of (n_i,) arrays
@@ -102,13 +103,13 @@ def matrix_triplets(blocks, positions, volumes, h, alpha=None):
     cols = np.empty(npairs + n, dtype=np.int64)
     vals = np.empty(npairs + n)
     start = 0
-    for q, s, offsets, nbrs in blocks:
+    for q, s, offsets, nbrs, grad in blocks:
         if len(offsets) != sizes[q] + 1:
             raise ValueError(f"block ({q}, {s}): offsets has {len(offsets)} entries for {sizes[q]} query particles")
         start = assemble_ppe_block(np.ascontiguousarray(positions[q], dtype=np.float64),
                                    np.ascontiguousarray(positions[s], dtype=np.float64),
                                    np.ascontiguousarray(volumes[s], dtype=np.float64),
-                                   offsets, nbrs, float(h), int(first[q]), int(first[s]), rows, cols, vals, start)
+                                   offsets, nbrs, grad, float(h), int(first[q]), int(first[s]), rows, cols, vals, start)
     off = slice(0, npairs)
     diag = -np.bincount(rows[off], weights=vals[off], minlength=n)
     empty = diag <= 0.0

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sphfsi.core.kernel import SUPPORT
+from sphfsi.core.kernel import SUPPORT, pair_gradients
 from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 
 from . import operators as op
@@ -67,9 +67,10 @@ def _fluid_stencils(x, boundaries, radius):
 
 
 def _each(sources, *fields):
-    """(positions, volumes, offsets, nbrs, *values) per source set, `fields` giving one value per set."""
-    for k, (x, vol, (offsets, nbrs)) in enumerate(sources):
-        yield (x, vol, offsets, nbrs, *(f[k] for f in fields))
+    """(positions, volumes, offsets, nbrs, pair gradients, *values) per source set, `fields` giving one value per
+    set."""
+    for k, source in enumerate(sources):
+        yield (*source, *(f[k] for f in fields))
 
 
 class FluidSolver:
@@ -236,8 +237,8 @@ class FluidSolver:
         div_r = np.zeros(nf)
         wet = [self.vol] + [b.vol * self._wet(b, xs, back) if m.wet_surface_detection else b.vol
                             for b, back in zip(B, bf)]
-        for x_b, _, offsets, nbrs, vol in _each(S, wet):
-            op.position_divergence(xs, x_b, vol, offsets, nbrs, h, div_r)
+        for x_b, _, offsets, nbrs, grad, vol in _each(S, wet):
+            op.position_divergence(xs, x_b, vol, offsets, nbrs, grad, div_r)
         alpha = ppe_weights(div_r)
 
         # intermediate velocity, Eq. 16 (Morris viscosity with the eddy viscosity of Eq. 3 where a scene has it)
@@ -247,8 +248,8 @@ class FluidSolver:
         nu = np.full(nf, m.viscosity)
         if self.turbulence is not None:
             grad_u = np.zeros((nf, 2, 2))
-            for x_b, vol_b, offsets, nbrs, u_b in _each(S, seen_velocity):
-                op.velocity_gradient(xs, self.v, L, x_b, u_b, vol_b, offsets, nbrs, h, grad_u)
+            for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, seen_velocity):
+                op.velocity_gradient(xs, self.v, L, x_b, u_b, vol_b, offsets, nbrs, grad, grad_u)
             nu_t = self.turbulence.eddy_viscosity(grad_u, h)
             nu = nu + nu_t
         acc = np.zeros_like(self.v)
@@ -257,17 +258,17 @@ class FluidSolver:
             # the boundary particles carry the fluid's density and its molecular viscosity
             rho_s = [rho_f] + [np.full(len(b), rho) for b in B]
             nu_s = [nu] + [np.full(len(b), m.viscosity) for b in B]
-            for x_b, vol_b, offsets, nbrs, u_b, rho_b, nu_b in _each(S, seen_velocity, rho_s, nu_s):
-                op.viscous_morris(xs, self.v, rho_f, nu, x_b, u_b, rho_b, nu_b, vol_b, offsets, nbrs, h, acc)
+            for x_b, vol_b, offsets, nbrs, grad, u_b, rho_b, nu_b in _each(S, seen_velocity, rho_s, nu_s):
+                op.viscous_morris(xs, self.v, rho_f, nu, x_b, u_b, rho_b, nu_b, vol_b, offsets, nbrs, grad, h, acc)
         acc += np.asarray(m.gravity, dtype=np.float64)
         u_star = self.v + dt * acc
 
         # PPE (Eq. 17, 20-21): fluid rows from the Laplacian, boundary rows from the Neumann condition
         div_u = np.zeros(nf)
         u_star_s = [u_star] + [shepard_average(om, u_star, *lists) for om, lists in zip(omega, bf)]
-        for x_b, vol_b, offsets, nbrs, u_b in _each(S, u_star_s):
-            op.divergence(xs, u_star, L, x_b, u_b, vol_b, offsets, nbrs, h, div_u)
-        A, rhs = self._assemble(xs, u_star, alpha, div_u, ff, fb, bf, omega, dt)
+        for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, u_star_s):
+            op.divergence(xs, u_star, L, x_b, u_b, vol_b, offsets, nbrs, grad, div_u)
+        A, rhs = self._assemble(xs, u_star, alpha, div_u, S, bf, omega, dt)
         if self.model.surface_pressure == "half_spacing":
             rhs[:nf] += (1.0 - alpha) * A.diagonal()[:nf] * self._surface_pressure(S)
         A, rhs, anchored = self._anchor(A, rhs, div_r)
@@ -311,10 +312,13 @@ class FluidSolver:
 
     # ------------------------------------------------------------------ pieces of the step
     def _sources(self, x, ff, fb):
-        """The source sets of the fluid particles at positions x: (positions, volumes, pair lists) of the fluid
-        itself (lists ff), then of each boundary set (lists fb), in that order, which is the order of every
-        floating-point sum of the step."""
-        return [(x, self.vol, ff)] + [(b.x, b.vol, lists) for b, lists in zip(self.boundaries, fb)]
+        """The source sets of the fluid particles at positions x: (positions, volumes, offsets, nbrs, pair
+        gradients) of the fluid itself (lists ff), then of each boundary set (lists fb), in that order, which is
+        the order of every floating-point sum of the step."""
+        h = self.model.h
+        sets = [(x, self.vol, ff)] + [(b.x, b.vol, lists) for b, lists in zip(self.boundaries, fb)]
+        return [(x_b, vol_b, offsets, nbrs, pair_gradients(x, x_b, offsets, nbrs, h))
+                for x_b, vol_b, (offsets, nbrs) in sets]
 
     def _wet(self, b: BoundarySet, xs, lists):
         """1 for boundary particles that some fluid neighbour reaches at or above their own height (against
@@ -338,8 +342,8 @@ class FluidSolver:
         m = self.model
         xs = S[0][0]
         gpsi = np.zeros((len(xs), 2))
-        for x_b, vol_b, offsets, nbrs in _each(S):
-            op.kernel_gradient_sum(xs, x_b, vol_b, offsets, nbrs, m.h, gpsi)
+        for x_b, vol_b, offsets, nbrs, grad in _each(S):
+            op.kernel_gradient_sum(xs, x_b, vol_b, offsets, nbrs, grad, gpsi)
         n = surface_normals(gpsi)
         g_eff = np.asarray(m.gravity, dtype=np.float64) - self._acc_prev
         depth = 0.5 * np.sqrt(self.vol)
@@ -357,18 +361,18 @@ class FluidSolver:
         if not self.model.kernel_correction:
             return np.broadcast_to(np.eye(2), (nf, 2, 2)).copy()
         M = np.zeros((nf, 2, 2))
-        for x_b, vol_b, offsets, nbrs in _each(S):
-            op.moment_matrix(xs, x_b, vol_b, offsets, nbrs, self.model.h, M)
+        for x_b, vol_b, offsets, nbrs, grad in _each(S):
+            op.moment_matrix(xs, x_b, vol_b, offsets, nbrs, grad, M)
         L, _ = op.invert_moments(M)
         return L
 
-    def _assemble(self, xs, u_star, alpha, div_u, ff, fb, bf, omega, dt):
+    def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt):
         m = self.model
         nf = len(xs)
         B = self.boundaries
         positions = [xs] + [b.x for b in B]
         volumes = [self.vol] + [b.vol for b in B]
-        blocks = [(0, 0, *ff)] + [(0, i + 1, *lists) for i, lists in enumerate(fb)]
+        blocks = [(0, k, offsets, nbrs, grad) for k, (_, _, offsets, nbrs, grad) in enumerate(S)]
         nb_total = sum(len(b) for b in B)
         n = nf + nb_total
         rows, cols, vals, _ = matrix_triplets(blocks, positions, volumes, m.h,
@@ -436,11 +440,11 @@ class FluidSolver:
         xs = S[0][0]
         grad_p = np.zeros_like(xs)
         pressures = [p_f] + [b.p for b in self.boundaries]
-        for x_b, vol_b, offsets, nbrs, p_b in _each(S, pressures):
+        for x_b, vol_b, offsets, nbrs, grad, p_b in _each(S, pressures):
             if self.model.pressure_gradient == "difference":
-                op.scalar_gradient(xs, p_f, L, x_b, p_b, vol_b, offsets, nbrs, h, grad_p)
+                op.scalar_gradient(xs, p_f, L, x_b, p_b, vol_b, offsets, nbrs, grad, grad_p)
             else:
-                op.pressure_gradient(xs, p_f, x_b, p_b, vol_b, offsets, nbrs, h, grad_p)
+                op.pressure_gradient(xs, p_f, x_b, p_b, vol_b, offsets, nbrs, grad, grad_p)
         return grad_p
 
     def _classify_and_shift(self, x, v, p, radius, dt):
@@ -452,9 +456,9 @@ class FluidSolver:
         div_r = np.zeros(nf)
         gpsi = np.zeros((nf, 2))
         nn = np.zeros(nf, dtype=np.int64)
-        for x_b, vol_b, offsets, nbrs in _each(S):
-            op.position_divergence(x, x_b, vol_b, offsets, nbrs, h, div_r)
-            op.kernel_gradient_sum(x, x_b, vol_b, offsets, nbrs, h, gpsi)
+        for x_b, vol_b, offsets, nbrs, grad in _each(S):
+            op.position_divergence(x, x_b, vol_b, offsets, nbrs, grad, div_r)
+            op.kernel_gradient_sum(x, x_b, vol_b, offsets, nbrs, grad, gpsi)
             nn = nn + np.diff(offsets)
         # the classes see the whole wall, dry part included: with the wet part only, the surface particles at a
         # side wall take a normal tilted towards the wall and their tangential shifts push them along it
@@ -464,7 +468,7 @@ class FluidSolver:
         if self.shifting is None:
             return x, v, p, 0
         rbar = np.zeros((nf, 2))
-        for x_b, vol_b, offsets, nbrs in _each(S):
+        for x_b, vol_b, offsets, nbrs, _ in _each(S):
             op.mean_relative_position(x, x_b, vol_b, offsets, nbrs, h, rbar)
         travel = dt * float(np.sqrt((v ** 2).sum(axis=1)).max()) if nf else 0.0   # the fastest particle's step
         dr = self.shifting.displacement(rbar, nn, cls, normal, h, travel)
@@ -474,9 +478,9 @@ class FluidSolver:
         # a boundary's own pressure, and its velocity as the fluid sees it at a wall with no slip
         pressures = [p] + [b.p for b in self.boundaries]
         velocities = [v] + [b.v for b in self.boundaries]
-        for x_b, vol_b, offsets, nbrs, p_b, v_b in _each(S, pressures, velocities):
-            op.scalar_gradient(x, p, L, x_b, p_b, vol_b, offsets, nbrs, h, gp)
-            op.velocity_gradient(x, v, L, x_b, v_b, vol_b, offsets, nbrs, h, gu)
+        for x_b, vol_b, offsets, nbrs, grad, p_b, v_b in _each(S, pressures, velocities):
+            op.scalar_gradient(x, p, L, x_b, p_b, vol_b, offsets, nbrs, grad, gp)
+            op.velocity_gradient(x, v, L, x_b, v_b, vol_b, offsets, nbrs, grad, gu)
         p2, v2 = taylor_correct(dr, gp, gu, p, v)
         return x + dr, v2, p2, int((np.abs(dr).sum(axis=1) > 0).sum())
 

@@ -17,7 +17,7 @@ from sphfsi.fluid_service.free_surface import (FREE_SURFACE, INTERIOR, NEAR_SURF
 from sphfsi.fluid_service.operators import (divergence, invert_moments, kernel_gradient_sum, laplacian,
                                      mean_relative_position, moment_matrix, position_divergence,
                                      pressure_gradient, scalar_gradient, velocity_gradient, viscous_morris)
-from sphfsi.core.kernel import SUPPORT
+from sphfsi.core.kernel import SUPPORT, pair_gradients
 from sphfsi.core.neighbours import neighbour_lists
 
 DX = 0.01
@@ -43,42 +43,46 @@ def col_of(pos):
 
 
 class Scene:
-    """Fluid plus any number of source sets (walls); pair lists of the fluid into every set."""
+    """Fluid plus any number of source sets (walls); pair lists of the fluid into every set, with their pairs'
+    kernel gradients."""
 
     def __init__(self, fluid, *walls):
         self.fluid = fluid
         self.sets = [fluid, *walls]
         self.vol = [np.full(len(s), DX * DX) for s in self.sets]
-        self.lists = [neighbour_lists(fluid, R)] + [neighbour_lists(fluid, R, s) for s in walls]
+        lists = [neighbour_lists(fluid, R)] + [neighbour_lists(fluid, R, s) for s in walls]
+        self.lists = [(off, nb, pair_gradients(fluid, s, off, nb, H)) for s, (off, nb) in zip(self.sets, lists)]
 
     def n_neighbours(self):
-        return sum(np.diff(off) for off, _ in self.lists)
+        return sum(np.diff(off) for off, _, _ in self.lists)
 
     def correction(self):
         M = np.zeros((len(self.fluid), 2, 2))
-        for s, v, (off, nb) in zip(self.sets, self.vol, self.lists):
-            moment_matrix(self.fluid, s, v, off, nb, H, M)
+        for s, v, (off, nb, g) in zip(self.sets, self.vol, self.lists):
+            moment_matrix(self.fluid, s, v, off, nb, g, M)
         return invert_moments(M)
 
     def scalar(self, op, field, shape=()):
         """Sum over source sets of op(pos_a, f_a, pos_b, f_b, vol_b, ...), field evaluated on every set."""
         out = np.zeros((len(self.fluid),) + shape)
         fa = field(self.fluid)
-        for s, v, (off, nb) in zip(self.sets, self.vol, self.lists):
-            op(self.fluid, fa, s, field(s), v, off, nb, H, out)
+        for s, v, (off, nb, g) in zip(self.sets, self.vol, self.lists):
+            op(self.fluid, fa, s, field(s), v, off, nb, g, H, out)
         return out
 
     def geometric(self, op, shape=()):
+        """op(pos_a, pos_b, vol_b, offsets, nbrs, grad, out) over the source sets; mean_relative_position, which
+        sums kernel values, takes h in place of the gradients."""
         out = np.zeros((len(self.fluid),) + shape)
-        for s, v, (off, nb) in zip(self.sets, self.vol, self.lists):
-            op(self.fluid, s, v, off, nb, H, out)
+        for s, v, (off, nb, g) in zip(self.sets, self.vol, self.lists):
+            op(self.fluid, s, v, off, nb, H if op is mean_relative_position else g, out)
         return out
 
     def corrected(self, op, field, L, shape=()):
         out = np.zeros((len(self.fluid),) + shape)
         fa = field(self.fluid)
-        for s, v, (off, nb) in zip(self.sets, self.vol, self.lists):
-            op(self.fluid, fa, L, s, field(s), v, off, nb, H, out)
+        for s, v, (off, nb, g) in zip(self.sets, self.vol, self.lists):
+            op(self.fluid, fa, L, s, field(s), v, off, nb, g, out)
         return out
 
 
@@ -219,16 +223,16 @@ def test_pressure_gradient_conserves_momentum():
     pw = rng.uniform(-1e3, 1e4, size=len(wall))
     off, nb = neighbour_lists(fluid, R)
     gp = np.zeros((len(fluid), 2))
-    pressure_gradient(fluid, pf, fluid, pf, vf, off, nb, H, gp)
+    pressure_gradient(fluid, pf, fluid, pf, vf, off, nb, pair_gradients(fluid, fluid, off, nb, H), gp)
     scale = (vf[:, None] * np.abs(gp)).sum()
     assert np.abs((vf[:, None] * gp).sum(axis=0)).max() < 1e-13 * scale
     # fluid-wall pair forces are equal and opposite (the coupling force of Eq. 46-47)
     on_fluid = np.zeros((len(fluid), 2))
     off, nb = neighbour_lists(fluid, R, wall)
-    pressure_gradient(fluid, pf, wall, pw, vw, off, nb, H, on_fluid)
+    pressure_gradient(fluid, pf, wall, pw, vw, off, nb, pair_gradients(fluid, wall, off, nb, H), on_fluid)
     on_wall = np.zeros((len(wall), 2))
     off, nb = neighbour_lists(wall, R, fluid)
-    pressure_gradient(wall, pw, fluid, pf, vf, off, nb, H, on_wall)
+    pressure_gradient(wall, pw, fluid, pf, vf, off, nb, pair_gradients(wall, fluid, off, nb, H), on_wall)
     total = (vf[:, None] * on_fluid).sum(axis=0) + (vw[:, None] * on_wall).sum(axis=0)
     assert np.abs(total).max() < 1e-13 * (vf[:, None] * np.abs(on_fluid)).sum()
 
@@ -237,9 +241,9 @@ def _viscous(sc, u, nu, rho=1000.0):
     out = np.zeros((len(sc.fluid), 2))
     ua = u(sc.fluid)
     ones = np.ones(len(sc.fluid))
-    for s, v, (off, nb) in zip(sc.sets, sc.vol, sc.lists):
+    for s, v, (off, nb, g) in zip(sc.sets, sc.vol, sc.lists):
         o = np.ones(len(s))
-        viscous_morris(sc.fluid, ua, rho * ones, nu * ones, s, u(s), rho * o, nu * o, v, off, nb, H, out)
+        viscous_morris(sc.fluid, ua, rho * ones, nu * ones, s, u(s), rho * o, nu * o, v, off, nb, g, H, out)
     return out
 
 

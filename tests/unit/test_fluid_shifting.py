@@ -22,7 +22,7 @@ from sphfsi.fluid_service.operators import (invert_moments, kernel_gradient_sum,
 from sphfsi.fluid_service.shifting import (MAX_SHIFT_FACTOR, base_shift, free_surface_shift, standard_shift,
                                     taylor_correct)
 from sphfsi.fluid_service.turbulence import sps_viscosity
-from sphfsi.core.kernel import SUPPORT
+from sphfsi.core.kernel import SUPPORT, pair_gradients
 from sphfsi.core.neighbours import neighbour_lists
 
 DX = 0.01
@@ -47,20 +47,22 @@ class Scene:
     def __init__(self, fluid, walls=None):
         self.fluid = fluid
         self.sets = [fluid] if walls is None else [fluid, walls]
-        self.lists = [neighbour_lists(fluid, R)] + [neighbour_lists(fluid, R, s) for s in self.sets[1:]]
+        lists = [neighbour_lists(fluid, R)] + [neighbour_lists(fluid, R, s) for s in self.sets[1:]]
+        self.lists = [(off, nb, pair_gradients(fluid, s, off, nb, H)) for s, (off, nb) in zip(self.sets, lists)]
 
     def _sum(self, op, shape):
-        """A geometric operator op(pos_a, pos_b, vol_b, offsets, nbrs, h, out) over all source sets."""
+        """A geometric operator op(pos_a, pos_b, vol_b, offsets, nbrs, grad, out) over all source sets
+        (mean_relative_position, a sum of kernel values, takes h in place of the pairs' gradients)."""
         out = np.zeros((len(self.fluid),) + shape)
-        for s, (off, nb) in zip(self.sets, self.lists):
-            op(self.fluid, s, np.full(len(s), DX * DX), off, nb, H, out)
+        for s, (off, nb, g) in zip(self.sets, self.lists):
+            op(self.fluid, s, np.full(len(s), DX * DX), off, nb, H if op is mean_relative_position else g, out)
         return out
 
     def rbar(self):
         return self._sum(mean_relative_position, (2,))
 
     def n_neighbours(self):
-        return sum(np.diff(off) for off, _ in self.lists)
+        return sum(np.diff(off) for off, _, _ in self.lists)
 
     def classes(self):
         divr = self._sum(position_divergence, ())
@@ -74,10 +76,10 @@ class Scene:
         assert ok.all()
         gp = np.zeros((len(self.fluid), 2))
         gu = np.zeros((len(self.fluid), 2, 2))
-        for s, (off, nb) in zip(self.sets, self.lists):
+        for s, (off, nb, g) in zip(self.sets, self.lists):
             v = np.full(len(s), DX * DX)
-            scalar_gradient(self.fluid, p(self.fluid), L, s, p(s), v, off, nb, H, gp)
-            velocity_gradient(self.fluid, u(self.fluid), L, s, u(s), v, off, nb, H, gu)
+            scalar_gradient(self.fluid, p(self.fluid), L, s, p(s), v, off, nb, g, gp)
+            velocity_gradient(self.fluid, u(self.fluid), L, s, u(s), v, off, nb, g, gu)
         return gp, gu
 
 

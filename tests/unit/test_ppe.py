@@ -7,6 +7,7 @@ import scipy.sparse as sp
 from sphfsi.fluid_service.operators import laplacian
 from sphfsi.fluid_service.ppe import PPEError, PressureSolver, build_matrix, csr_from_triplets, unanchored_rows
 from sphfsi.core.geometry import inside_box, lattice_block
+from sphfsi.core.kernel import pair_gradients
 from sphfsi.core.neighbours import neighbour_lists
 
 ALL_SOLVERS = [{"method": "direct"}, {"method": "ilu_bicgstab"}, {"method": "ilu_gmres"},
@@ -15,7 +16,7 @@ ALL_SOLVERS = [{"method": "direct"}, {"method": "ilu_bicgstab"}, {"method": "ilu
 
 def one_set(pos, vol, h, alpha=None):
     off, nb = neighbour_lists(pos, 2 * h)
-    return build_matrix([(0, 0, off, nb)], [pos], [vol], h, alpha)
+    return build_matrix([(0, 0, off, nb, pair_gradients(pos, pos, off, nb, h))], [pos], [vol], h, alpha)
 
 
 def padded_unit_square(n, pad=3):
@@ -77,7 +78,7 @@ def test_blocks_of_several_sets_give_the_one_set_matrix():
     for q in (0, 1):
         for s in (0, 1):
             off, nb = neighbour_lists(sets[q], 2 * h, None if q == s else sets[s])
-            blocks.append((q, s, off, nb))
+            blocks.append((q, s, off, nb, pair_gradients(sets[q], sets[s], off, nb, h)))
     order = np.concatenate([np.nonzero(inside)[0], np.nonzero(~inside)[0]])
     split = build_matrix(blocks, sets, vols, h, alpha[order])
     whole = one_set(pos, vol, h, alpha)[order][:, order]
@@ -86,8 +87,8 @@ def test_blocks_of_several_sets_give_the_one_set_matrix():
     f = np.sin(3 * pos[order, 0]) + pos[order, 1] ** 3
     fs = [f[:len(sets[0])], f[len(sets[0]):]]
     lap = [np.zeros(len(sets[0])), np.zeros(len(sets[1]))]
-    for q, s, off, nb in blocks:
-        laplacian(sets[q], fs[q], sets[s], fs[s], vols[s], off, nb, h, lap[q])
+    for q, s, off, nb, g in blocks:
+        laplacian(sets[q], fs[q], sets[s], fs[s], vols[s], off, nb, g, h, lap[q])
     plain = build_matrix(blocks, sets, vols, h)
     assert np.abs(plain @ f + np.concatenate(lap)).max() < 1e-10 * np.abs(plain @ f).max()
 
