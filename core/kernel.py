@@ -49,8 +49,9 @@ def grad_w(dx, dy, h):
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def pair_kernels(pos, offsets, neighbours, h):
-    """Kernel value and gradient (w.r.t. the first particle) for every pair of a CSR neighbour list.
+def pair_kernels(pos_a, pos_b, offsets, neighbours, h):
+    """Kernel value and gradient (w.r.t. the first particle) for every pair of a CSR neighbour list of query set
+    pos_a into source set pos_b (pos_b may be pos_a).
 
     Returns (w_ab, gradw_ab) with shapes (npairs,) and (npairs, 2); pair k of particle a is
     (a, neighbours[k]) for offsets[a] <= k < offsets[a+1].
@@ -62,8 +63,8 @@ def pair_kernels(pos, offsets, neighbours, h):
     for a in nb.prange(n):
         for k in range(offsets[a], offsets[a + 1]):
             b = neighbours[k]
-            dx = pos[a, 0] - pos[b, 0]
-            dy = pos[a, 1] - pos[b, 1]
+            dx = pos_a[a, 0] - pos_b[b, 0]
+            dy = pos_a[a, 1] - pos_b[b, 1]
             wab[k] = w(math.sqrt(dx * dx + dy * dy), h)
             gx, gy = grad_w(dx, dy, h)
             gab[k, 0] = gx

@@ -16,10 +16,8 @@ Conventions: r_ab = r_a - r_b, gradW_ab = grad_a W(|r_ab|) (so r_ab . gradW_ab <
 correction (Eq. 13-14) as a (n, 2, 2) array; pass identity matrices for the uncorrected operator.
 """
 import numba as nb
-import numpy as np
 
 from sphfsi.core.correction import invert_moments  # noqa: F401  (part of this module's API: moments, then inversion)
-from sphfsi.core.kernel import w
 
 # Regulariser of the 1/r_ab^2 in the Laplacian forms (Eq. 11-12), as a fraction of h.
 ETA_FACTOR = 0.1
@@ -242,9 +240,10 @@ def kernel_gradient_sum(pos_a, pos_b, vol_b, offsets, nbrs, grad, out):
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def mean_relative_position(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
+def mean_relative_position(pos_a, pos_b, vol_b, offsets, nbrs, wab, out):
     """out[a] (n,2) += sum_b V_b r_ab W_ab (Eq. 23): zero in a uniform distribution, pointing away from
-    clusters of neighbours (the direction of the shift, Eq. 24)."""
+    clusters of neighbours (the direction of the shift, Eq. 24). wab: the pairs' kernel values
+    (kernel.pair_kernels, which gives their gradients in the same pass)."""
     n = offsets.shape[0] - 1
     for a in nb.prange(n):
         sx = 0.0
@@ -255,7 +254,7 @@ def mean_relative_position(pos_a, pos_b, vol_b, offsets, nbrs, h, out):
             b = nbrs[k]
             dx = xa - pos_b[b, 0]
             dy = ya - pos_b[b, 1]
-            c = vol_b[b] * w(np.sqrt(dx * dx + dy * dy), h)
+            c = vol_b[b] * wab[k]
             sx += c * dx
             sy += c * dy
         out[a, 0] += sx

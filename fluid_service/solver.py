@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sphfsi.core.kernel import SUPPORT, pair_gradients
+from sphfsi.core.kernel import SUPPORT, pair_gradients, pair_kernels
 from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 
 from . import operators as op
@@ -311,14 +311,15 @@ class FluidSolver:
         return self.last
 
     # ------------------------------------------------------------------ pieces of the step
-    def _sources(self, x, ff, fb):
+    def _sources(self, x, ff, fb, grads=None):
         """The source sets of the fluid particles at positions x: (positions, volumes, offsets, nbrs, pair
         gradients) of the fluid itself (lists ff), then of each boundary set (lists fb), in that order, which is
-        the order of every floating-point sum of the step."""
-        h = self.model.h
+        the order of every floating-point sum of the step. `grads`: the lists' pair gradients where the caller
+        has them already."""
         sets = [(x, self.vol, ff)] + [(b.x, b.vol, lists) for b, lists in zip(self.boundaries, fb)]
-        return [(x_b, vol_b, offsets, nbrs, pair_gradients(x, x_b, offsets, nbrs, h))
-                for x_b, vol_b, (offsets, nbrs) in sets]
+        if grads is None:
+            grads = [pair_gradients(x, x_b, *lists, self.model.h) for x_b, _, lists in sets]
+        return [(x_b, vol_b, *lists, g) for (x_b, vol_b, lists), g in zip(sets, grads)]
 
     def _wet(self, b: BoundarySet, xs, lists):
         """1 for boundary particles that some fluid neighbour reaches at or above their own height (against
@@ -452,7 +453,14 @@ class FluidSolver:
         nf = len(x)
         ff = neighbour_lists(x, radius)
         fb = [neighbour_lists(x, radius, b.x) for b in self.boundaries]
-        S = self._sources(x, ff, fb)
+        values = None
+        if self.shifting is None:
+            S = self._sources(x, ff, fb)
+        else:   # the kernel values with the gradients, in one pass: the shift's mean relative position sums them
+            kernels = [pair_kernels(x, x_b, *lists, h)
+                       for x_b, lists in zip([x] + [b.x for b in self.boundaries], [ff] + fb)]
+            values = [w for w, _ in kernels]
+            S = self._sources(x, ff, fb, grads=[g for _, g in kernels])
         div_r = np.zeros(nf)
         gpsi = np.zeros((nf, 2))
         nn = np.zeros(nf, dtype=np.int64)
@@ -468,8 +476,8 @@ class FluidSolver:
         if self.shifting is None:
             return x, v, p, 0
         rbar = np.zeros((nf, 2))
-        for x_b, vol_b, offsets, nbrs, _ in _each(S):
-            op.mean_relative_position(x, x_b, vol_b, offsets, nbrs, h, rbar)
+        for x_b, vol_b, offsets, nbrs, _, wab in _each(S, values):
+            op.mean_relative_position(x, x_b, vol_b, offsets, nbrs, wab, rbar)
         travel = dt * float(np.sqrt((v ** 2).sum(axis=1)).max()) if nf else 0.0   # the fastest particle's step
         dr = self.shifting.displacement(rbar, nn, cls, normal, h, travel)
         L = self._correction(S)

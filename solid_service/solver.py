@@ -65,7 +65,7 @@ class SolidInstability(RuntimeError):
 def reference_gradient_weights(X, vol, offsets, nbrs, h, correction):
     """Per-pair reference-gradient weights G_ab and a per-particle flag telling where the requested correction
     could be applied (elsewhere a lower order is used, see sphfsi.core.correction)."""
-    wab, g = pair_kernels(X, offsets, nbrs, h)
+    wab, g = pair_kernels(X, X, offsets, nbrs, h)
     n = X.shape[0]
     if correction == "none":
         return first_order_gradient_weights(X, vol, offsets, nbrs, g, np.broadcast_to(np.eye(2), (n, 2, 2)).copy()), \

@@ -17,7 +17,7 @@ from sphfsi.fluid_service.free_surface import (FREE_SURFACE, INTERIOR, NEAR_SURF
 from sphfsi.fluid_service.operators import (divergence, invert_moments, kernel_gradient_sum, laplacian,
                                      mean_relative_position, moment_matrix, position_divergence,
                                      pressure_gradient, scalar_gradient, velocity_gradient, viscous_morris)
-from sphfsi.core.kernel import SUPPORT, pair_gradients
+from sphfsi.core.kernel import SUPPORT, pair_gradients, pair_kernels
 from sphfsi.core.neighbours import neighbour_lists
 
 DX = 0.01
@@ -52,6 +52,7 @@ class Scene:
         self.vol = [np.full(len(s), DX * DX) for s in self.sets]
         lists = [neighbour_lists(fluid, R)] + [neighbour_lists(fluid, R, s) for s in walls]
         self.lists = [(off, nb, pair_gradients(fluid, s, off, nb, H)) for s, (off, nb) in zip(self.sets, lists)]
+        self.values = [pair_kernels(fluid, s, off, nb, H)[0] for s, (off, nb) in zip(self.sets, lists)]
 
     def n_neighbours(self):
         return sum(np.diff(off) for off, _, _ in self.lists)
@@ -72,10 +73,10 @@ class Scene:
 
     def geometric(self, op, shape=()):
         """op(pos_a, pos_b, vol_b, offsets, nbrs, grad, out) over the source sets; mean_relative_position, which
-        sums kernel values, takes h in place of the gradients."""
+        sums kernel values, takes those in place of the gradients."""
         out = np.zeros((len(self.fluid),) + shape)
-        for s, v, (off, nb, g) in zip(self.sets, self.vol, self.lists):
-            op(self.fluid, s, v, off, nb, H if op is mean_relative_position else g, out)
+        for s, v, (off, nb, g), wab in zip(self.sets, self.vol, self.lists, self.values):
+            op(self.fluid, s, v, off, nb, wab if op is mean_relative_position else g, out)
         return out
 
     def corrected(self, op, field, L, shape=()):

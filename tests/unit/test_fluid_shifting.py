@@ -22,7 +22,7 @@ from sphfsi.fluid_service.operators import (invert_moments, kernel_gradient_sum,
 from sphfsi.fluid_service.shifting import (MAX_SHIFT_FACTOR, base_shift, free_surface_shift, standard_shift,
                                     taylor_correct)
 from sphfsi.fluid_service.turbulence import sps_viscosity
-from sphfsi.core.kernel import SUPPORT, pair_gradients
+from sphfsi.core.kernel import SUPPORT, pair_gradients, pair_kernels
 from sphfsi.core.neighbours import neighbour_lists
 
 DX = 0.01
@@ -49,13 +49,14 @@ class Scene:
         self.sets = [fluid] if walls is None else [fluid, walls]
         lists = [neighbour_lists(fluid, R)] + [neighbour_lists(fluid, R, s) for s in self.sets[1:]]
         self.lists = [(off, nb, pair_gradients(fluid, s, off, nb, H)) for s, (off, nb) in zip(self.sets, lists)]
+        self.values = [pair_kernels(fluid, s, off, nb, H)[0] for s, (off, nb) in zip(self.sets, lists)]
 
     def _sum(self, op, shape):
         """A geometric operator op(pos_a, pos_b, vol_b, offsets, nbrs, grad, out) over all source sets
-        (mean_relative_position, a sum of kernel values, takes h in place of the pairs' gradients)."""
+        (mean_relative_position, a sum of kernel values, takes those in place of the pairs' gradients)."""
         out = np.zeros((len(self.fluid),) + shape)
-        for s, (off, nb, g) in zip(self.sets, self.lists):
-            op(self.fluid, s, np.full(len(s), DX * DX), off, nb, H if op is mean_relative_position else g, out)
+        for s, (off, nb, g), wab in zip(self.sets, self.lists, self.values):
+            op(self.fluid, s, np.full(len(s), DX * DX), off, nb, wab if op is mean_relative_position else g, out)
         return out
 
     def rbar(self):

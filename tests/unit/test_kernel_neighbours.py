@@ -30,7 +30,7 @@ def test_kernel_normalisation_and_zero_gradient_inside_lattice():
     pos = lattice(21, dx)
     vol = np.full(len(pos), dx * dx)
     offsets, nbrs = neighbour_lists(pos, 2 * h)
-    wab, gab = pair_kernels(pos, offsets, nbrs, h)
+    wab, gab = pair_kernels(pos, pos, offsets, nbrs, h)
     centre = 10 * 21 + 10
     sl = slice(offsets[centre], offsets[centre + 1])
     total = vol[centre] * self_value(h) + (vol[nbrs[sl]] * wab[sl]).sum()
@@ -98,7 +98,7 @@ def test_corrected_gradient_exact_for_linear_field_at_edges_and_corners():
     pos = lattice(12, dx) + 0.1 * dx * rng.standard_normal((144, 2))  # disordered, with a free boundary
     vol = np.full(len(pos), dx * dx)
     offsets, nbrs = neighbour_lists(pos, 2 * h)
-    _, gab = pair_kernels(pos, offsets, nbrs, h)
+    _, gab = pair_kernels(pos, pos, offsets, nbrs, h)
     L, ok = correction_matrices(pos, pos, vol, offsets, nbrs, gab)
     assert ok.all()
     f = 3.0 * pos[:, 0] - 2.0 * pos[:, 1] + 1.0
@@ -116,7 +116,7 @@ def test_correction_falls_back_to_identity_where_singular():
     pos = np.concatenate([line, [[1.0, 1.0]]])  # plus an isolated particle with no neighbour
     vol = np.full(len(pos), dx * dx)
     offsets, nbrs = neighbour_lists(pos, 2 * h)
-    _, gab = pair_kernels(pos, offsets, nbrs, h)
+    _, gab = pair_kernels(pos, pos, offsets, nbrs, h)
     L, ok = correction_matrices(pos, pos, vol, offsets, nbrs, gab)
     assert not ok.any()
     assert np.array_equal(L, np.broadcast_to(np.eye(2), L.shape))
