@@ -159,6 +159,112 @@ def _sorted_csr(rows, cols, vals, n_rows):
     return indptr, indices, data, -1
 
 
+@nb.njit(cache=True, nogil=True)
+def _sort_row(indices, data, lo, hi):
+    """Insertion sort of one CSR row's entries by column (a row holds a few dozen); stable."""
+    for k in range(lo + 1, hi):
+        c = indices[k]
+        v = data[k]
+        m = k - 1
+        while m >= lo and indices[m] > c:
+            indices[m + 1] = indices[m]
+            data[m + 1] = data[m]
+            m -= 1
+        indices[m + 1] = c
+        data[m + 1] = v
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
+def laplacian_rows(pos_a, alpha, offsets, pair_start, nbrs, grad, pos_s, vol_s, set_start, h):
+    """The query set's rows of the PPE matrix as CSR, straight from its neighbour lists into K source sets: the
+    entries matrix_triplets and csr_from_triplets give those rows, to the bit (the same values, the diagonal
+    summed in the same order, each row by ascending column), in one pass and without the triplets.
+
+    offsets    (K, n + 1): source set k's CSR offsets of the n query particles
+    pair_start (K,): where set k's pairs start in nbrs and grad (the K lists one after the other)
+    pos_s, vol_s: the K source sets' positions and volumes one after the other, set k from set_start[k], which is
+               also its first column
+    Returns (indptr, indices, data, diagonal, where each row's diagonal entry is). The diagonal is minus the sum
+    of the row's unweighted entries, 0 for a row without neighbours (the caller gives those the mean, as
+    matrix_triplets does); the off-diagonal entries carry the row's alpha."""
+    n = pos_a.shape[0]
+    sets = offsets.shape[0]
+    indptr = np.empty(n + 1, dtype=np.int64)
+    indptr[0] = 0
+    for a in range(n):
+        count = 1
+        for k in range(sets):
+            count += offsets[k, a + 1] - offsets[k, a]
+        indptr[a + 1] = indptr[a] + count
+    indices = np.empty(indptr[n], dtype=np.int32)
+    data = np.empty(indptr[n])
+    diagonal = np.empty(n)
+    at = np.empty(n, dtype=np.int64)
+    eta2 = (ETA_FACTOR * h) ** 2
+    for a in nb.prange(n):
+        xa = pos_a[a, 0]
+        ya = pos_a[a, 1]
+        m = indptr[a]
+        total = 0.0
+        for k in range(sets):
+            for q in range(offsets[k, a], offsets[k, a + 1]):
+                j = pair_start[k] + q
+                col = set_start[k] + nbrs[j]
+                dx = xa - pos_s[col, 0]
+                dy = ya - pos_s[col, 1]
+                value = 2.0 * vol_s[col] * (dx * grad[j, 0] + dy * grad[j, 1]) / (dx * dx + dy * dy + eta2)
+                total += value
+                indices[m] = col
+                data[m] = value * alpha[a]
+                m += 1
+        diagonal[a] = -total
+        indices[m] = a
+        data[m] = -total
+        _sort_row(indices, data, indptr[a], indptr[a + 1])
+        for m in range(indptr[a], indptr[a + 1]):
+            if indices[m] == a:
+                at[a] = m
+    return indptr, indices, data, diagonal, at
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
+def grouped_rows(offsets, cols, vals, first_row, diagonal):
+    """CSR rows from entries grouped by row (row r's at offsets[r] .. offsets[r + 1] of cols and vals, in any
+    column order) and one diagonal entry per row (column first_row + r): each row by ascending column, the CSR
+    that csr_from_triplets gives of the same triplets."""
+    n = offsets.shape[0] - 1
+    indptr = np.empty(n + 1, dtype=np.int64)
+    for r in range(n + 1):
+        indptr[r] = offsets[r] + r
+    indices = np.empty(indptr[n], dtype=np.int32)
+    data = np.empty(indptr[n])
+    for r in nb.prange(n):
+        m = indptr[r]
+        for k in range(offsets[r], offsets[r + 1]):
+            indices[m] = cols[k]
+            data[m] = vals[k]
+            m += 1
+        indices[m] = first_row + r
+        data[m] = diagonal[r]
+        _sort_row(indices, data, indptr[r], indptr[r + 1])
+    return indptr, indices, data
+
+
+def stacked_csr(parts, shape):
+    """One scipy CSR matrix of row blocks (indptr, indices, data), each block's rows after the previous'."""
+    indptr = [np.zeros(1, dtype=np.int64)]
+    base = 0
+    for ptr, _, _ in parts:
+        indptr.append(ptr[1:] + base)
+        base += int(ptr[-1])
+    index = np.int32 if base < 2 ** 31 else np.int64
+    A = sp.csr_matrix((np.concatenate([d for _, _, d in parts]),
+                       np.concatenate([i for _, i, _ in parts]).astype(index, copy=False),
+                       np.concatenate(indptr).astype(index)), shape=shape)
+    A.has_sorted_indices = True
+    return A
+
+
 def csr_from_triplets(rows, cols, vals, shape):
     """scipy CSR of COO triplets with sorted column indices, the matrix coo_matrix(...).tocsr() gives, built in
     one compiled pass instead of scipy's conversions, sort and index-type checks (about 2 ms of the dam break's

@@ -5,7 +5,8 @@ import pytest
 import scipy.sparse as sp
 
 from sphfsi.fluid_service.operators import laplacian
-from sphfsi.fluid_service.ppe import PPEError, PressureSolver, build_matrix, csr_from_triplets, unanchored_rows
+from sphfsi.fluid_service.ppe import (PPEError, PressureSolver, build_matrix, csr_from_triplets, grouped_rows,
+                                      laplacian_rows, matrix_triplets, stacked_csr, unanchored_rows)
 from sphfsi.core.geometry import inside_box, lattice_block
 from sphfsi.core.kernel import pair_gradients
 from sphfsi.core.neighbours import neighbour_lists
@@ -358,6 +359,56 @@ def test_repeated_triplets_are_summed_as_scipy_sums_them():
     vals = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
     A = csr_from_triplets(rows, cols, vals, (2, 2))
     assert np.array_equal(A.toarray(), [[5.0, 4.0], [2.0, 4.0]])
+
+
+def _same_csr(A, B):
+    return (A.shape == B.shape and np.array_equal(A.indptr, B.indptr) and np.array_equal(A.indices, B.indices)
+            and np.array_equal(A.data, B.data))
+
+
+def test_the_fluid_rows_built_from_the_pair_lists_are_the_triplets_csr_to_the_bit():
+    # a jittered block over a wall, and one particle far from all (a row without neighbours: the mean diagonal)
+    rng = np.random.default_rng(7)
+    dx = 0.1
+    h = 1.2 * dx
+    fluid = lattice_block((0.0, 0.0), (1.0, 0.6), dx) + 0.1 * dx * rng.uniform(-1, 1, (60, 2))
+    fluid = np.concatenate([fluid, [[5.0, 5.0]]])
+    wall = lattice_block((-0.3, -0.3), (1.3, 0.0), dx)
+    sets, vols = [fluid, wall], [dx * dx * rng.uniform(0.8, 1.2, len(fluid)), np.full(len(wall), dx * dx)]
+    lists = [neighbour_lists(fluid, 2 * h), neighbour_lists(fluid, 2 * h, wall)]
+    grads = [pair_gradients(fluid, s, *l, h) for s, l in zip(sets, lists)]
+    alpha = rng.uniform(0.0, 1.0, len(fluid))
+    # the reference: the triplets of every block, the fluid's rows kept, through csr_from_triplets
+    blocks = [(0, k, *l, g) for k, (l, g) in enumerate(zip(lists, grads))]
+    rows, cols, vals, n = matrix_triplets(blocks, sets, vols, h, np.concatenate([alpha, np.ones(len(wall))]))
+    keep = len(rows) - n + len(fluid)
+    reference = csr_from_triplets(rows[:keep], cols[:keep], vals[:keep], (len(fluid), n))
+    indptr, indices, data, diag, at = laplacian_rows(
+        fluid, alpha, np.stack([l[0] for l in lists]), np.array([0, len(lists[0][1])]),
+        np.concatenate([l[1] for l in lists]), np.concatenate(grads), np.concatenate(sets), np.concatenate(vols),
+        np.array([0, len(fluid)]), h)
+    empty = diag <= 0.0
+    assert empty.sum() == 1 and empty[-1]
+    diag[empty] = diag[~empty].mean()
+    data[at[empty]] = diag[empty]
+    assert _same_csr(stacked_csr([(indptr, indices, data)], (len(fluid), n)), reference)
+    assert np.array_equal(diag, reference.diagonal())
+
+
+def test_rows_grouped_with_a_diagonal_each_are_the_triplets_csr_to_the_bit():
+    rng = np.random.default_rng(8)
+    counts = rng.integers(0, 6, 40)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    cols = np.concatenate([rng.choice(100, c, replace=False) for c in counts]).astype(np.int64)
+    vals, diagonal = rng.standard_normal(offsets[-1]), rng.standard_normal(40)
+    rows = np.concatenate([np.repeat(np.arange(40), counts), np.arange(40)])
+    reference = csr_from_triplets(rows, np.concatenate([cols, 100 + np.arange(40)]),
+                                  np.concatenate([vals, diagonal]), (40, 140))
+    built = stacked_csr([grouped_rows(offsets, cols, vals, 100, diagonal)], (40, 140))
+    assert _same_csr(built, reference)
+    # blocks of rows stacked: the second block's rows after the first's
+    two = stacked_csr([grouped_rows(offsets, cols, vals, 100, diagonal)] * 2, (80, 140))
+    assert _same_csr(two[40:], reference) and _same_csr(two[:40], reference)
 
 
 def test_the_compiled_group_search_finds_scipys_groups():
