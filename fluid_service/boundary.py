@@ -114,6 +114,22 @@ def block_normals(pos, lo, hi):
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
+def wetted(pos_w, pos_f, offsets, nbrs, up, tolerance):
+    """1.0 for boundary particles that some fluid neighbour (their CSR lists into the fluid) reaches at or above
+    their own height along the unit vector `up` (less `tolerance`), 0.0 for the others."""
+    n = offsets.shape[0] - 1
+    out = np.zeros(n)
+    for a in nb.prange(n):
+        for k in range(offsets[a], offsets[a + 1]):
+            f = nbrs[k]
+            height = (pos_f[f, 0] - pos_w[a, 0]) * up[0] + (pos_f[f, 1] - pos_w[a, 1]) * up[1]
+            if height >= -tolerance:
+                out[a] = 1.0
+                break
+    return out
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
 def shepard_weights(pos_a, pos_b, offsets, nbrs, h):
     """Per-pair weights W_ab / sum_b W_ab (zero for a particle without neighbours)."""
     n = offsets.shape[0] - 1

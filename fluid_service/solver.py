@@ -23,7 +23,7 @@ from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 
 from . import operators as op
 from .boundary import (BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, robin_entries, shepard_average,
-                       shepard_weights)
+                       shepard_weights, wetted)
 from .free_surface import classify, ppe_weights, surface_normals
 from .ppe import PressureSolver, grouped_rows, laplacian_rows, stacked_csr, unanchored_rows
 from .shifting import taylor_correct
@@ -329,12 +329,7 @@ class FluidSolver:
         gn = np.linalg.norm(g)
         if gn == 0.0:
             return np.ones(len(b))
-        offsets, nbrs = lists
-        first = np.repeat(np.arange(len(b)), np.diff(offsets))
-        height = (xs[nbrs] - b.x[first]) @ (-g / gn)
-        reach = np.full(len(b), -np.inf)
-        np.maximum.at(reach, first, height)
-        return (reach >= -1e-9 * self.model.h).astype(np.float64)
+        return wetted(b.x, xs, *lists, -g / gn, 1e-9 * self.model.h)
 
     def _surface_pressure(self, S):
         """Pressure a free-surface particle carries when the P = 0 condition is placed on the surface itself,
