@@ -383,7 +383,7 @@ class PressureSolver:
     METHODS = ("direct", "ilu_bicgstab", "ilu_gmres", "amg")
     REBUILD_AFTER = 2   # iterations beyond the fresh hierarchy's that make the next call rebuild it
 
-    def __init__(self, method="amg", rtol=1e-8, max_iterations=1000, check=True, ilu_drop_tol=1e-4,
+    def __init__(self, method="amg", rtol=1e-7, max_iterations=1000, check=True, ilu_drop_tol=1e-4,
                  ilu_fill_factor=10.0, gmres_restart=50, amg_kind="ruge_stuben", amg_reuse=1):
         if method not in self.METHODS:
             raise ValueError(f"unknown PPE solver {method!r}; choose one of {', '.join(self.METHODS)}")

@@ -179,7 +179,10 @@ class FluidTimeStep(Strict):
 class PressureSolverSettings(Strict):
     """The PPE solve of every step (see benchmarks/ppe_solvers.py for the comparison behind the default)."""
     method: Literal["direct", "ilu_bicgstab", "ilu_gmres", "amg"] = "amg"
-    rtol: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-8
+    # 1e-7: the baffle's first tip peak 46.4 / 46.2 / 46.5 mm at 1e-7 / 1e-8 / 1e-9, but 48.6 mm at 1e-6 (the
+    # implicit coupling feels a looser pressure); the dam break's front and the gate's peak do not move at 1e-6
+    # (docs/tradeoff.md). 4.8 BiCGSTAB iterations a dam-break step against 5.6 at 1e-8.
+    rtol: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-7
     max_iterations: Annotated[int, Field(ge=1)] = 1000
     # steps one AMG hierarchy serves as the preconditioner (rebuilt sooner when a solve needs 2 iterations more
     # than the fresh one did); 1: a new hierarchy every step

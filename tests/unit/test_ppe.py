@@ -128,7 +128,7 @@ def test_initial_guess_that_is_the_solution_takes_at_most_one_iteration():
     solver = PressureSolver("ilu_bicgstab")
     p, info = solver.solve(A, b)
     p2, info2 = solver.solve(A, b, x0=p)
-    assert info2["iterations"] <= 1 and info2["residual"] <= 1e-8
+    assert info2["iterations"] <= 1 and info2["residual"] <= solver.rtol
 
 
 def test_zero_right_hand_side_gives_zero_pressure():
@@ -193,7 +193,7 @@ def test_a_kept_amg_hierarchy_serves_amg_reuse_solves_then_is_rebuilt():
     uses = []
     for A, b in _drifting(7):
         _, info = solver.solve(A, b)
-        assert info["residual"] <= 1e-8
+        assert info["residual"] <= solver.rtol
         uses.append(solver.reuse_state()["uses"])
     assert uses == [1, 2, 3, 1, 2, 3, 1]
 
