@@ -147,6 +147,17 @@ def _residual(data, indices, indptr, x, b, r):
         r[i] = b[i] - _row_dot(data, indices, indptr, x, i)
 
 
+@nb.njit(cache=True, parallel=True)
+def _dense_product(M, b, x):
+    """x = M b, each row's sum in column order whichever thread forms it (the coarsest level's inverse: at the
+    dam break 267 x 267, 65 us a product on one thread, two a BiCGSTAB iteration)."""
+    for i in nb.prange(M.shape[0]):
+        s = 0.0
+        for j in range(M.shape[1]):
+            s += M[i, j] * b[j]
+        x[i] = s
+
+
 @nb.njit(cache=True)
 def _gauss_seidel(data, indices, indptr, x, b, forward):
     n = len(indptr) - 1
@@ -188,11 +199,7 @@ def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
     `offsets`. Level 0 is A0 with b0 and z themselves."""
     levels = len(sizes)
     if levels == 1:   # the whole system is the coarsest level
-        for i in range(sizes[0]):
-            s = 0.0
-            for j in range(sizes[0]):
-                s += coarse_inverse[i, j] * b0[j]
-            z[i] = s
+        _dense_product(coarse_inverse, b0, z)
         return
     # down: smooth from zero, restrict the residual
     for lv in range(levels - 1):
@@ -206,13 +213,7 @@ def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
         _matvec(rd, ri, rp, r, bs[offsets[lv + 1]:offsets[lv + 2]])
     # coarsest: its dense inverse
     c = levels - 1
-    bc, xc = bs[offsets[c]:offsets[c + 1]], xs[offsets[c]:offsets[c + 1]]
-    nc = sizes[c]
-    for i in range(nc):
-        s = 0.0
-        for j in range(nc):
-            s += coarse_inverse[i, j] * bc[j]
-        xc[i] = s
+    _dense_product(coarse_inverse, bs[offsets[c]:offsets[c + 1]], xs[offsets[c]:offsets[c + 1]])
     # up: interpolate the correction, smooth backwards
     for lv in range(levels - 2, -1, -1):
         ad, ai, ap, x, b = _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, a_indices,
