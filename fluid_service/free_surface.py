@@ -93,7 +93,33 @@ def _near_surface(cls, pos, normals, fs_index, cand_index, offsets, nbrs, normal
             normal_out[a, 1] = normals[best, 1]
 
 
-def classify(div_r, n_neighbours, pos, normals, h, chi=CHI):
+@nb.njit(cache=True, parallel=True, nogil=True)
+def _near_surface_in_lists(cls, pos, normals, h, offsets, nbrs, normal_out):
+    # the fluid's own lists (within 2h, a superset of the h of the class): interior particles take the nearest
+    # free-surface neighbour closer than h, ties to the lowest index, as _near_surface over a search within h
+    h2 = h * h
+    for a in nb.prange(cls.shape[0]):
+        if cls[a] != INTERIOR:
+            continue
+        best = -1
+        best_d2 = np.inf
+        for k in range(offsets[a], offsets[a + 1]):
+            f = nbrs[k]
+            if cls[f] != FREE_SURFACE:
+                continue
+            dx = pos[a, 0] - pos[f, 0]
+            dy = pos[a, 1] - pos[f, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < h2 and (d2 < best_d2 or (d2 == best_d2 and f < best)):
+                best_d2 = d2
+                best = f
+        if best >= 0:
+            normal_out[a, 0] = normals[best, 0]
+            normal_out[a, 1] = normals[best, 1]
+            cls[a] = NEAR_SURFACE
+
+
+def classify(div_r, n_neighbours, pos, normals, h, chi=CHI, lists=None):
     """Particle classes of section 3 (Fig. 2).
 
     div_r: uncorrected div r over all source sets (fluid, wall, structure); n_neighbours: kernel neighbours
@@ -101,6 +127,8 @@ def classify(div_r, n_neighbours, pos, normals, h, chi=CHI):
     SPLASH: no neighbour in the kernel support. FREE_SURFACE: div r < chi, keeps its own normal.
     NEAR_SURFACE: div r >= chi and closer than h to a free-surface particle, takes the normal of the nearest one.
     INTERIOR: the rest. Returns (cls (n,) int8, normal (n,2)), the normal zero for interior and splash.
+    lists: the particles' CSR neighbour lists among themselves within at least h (a step's, within 2h), which
+    spare the search for the nearest free-surface particle; the same classes either way.
     """
     div_r = np.ascontiguousarray(div_r, dtype=np.float64)
     n_neighbours = np.ascontiguousarray(n_neighbours, dtype=np.int64)
@@ -113,6 +141,9 @@ def classify(div_r, n_neighbours, pos, normals, h, chi=CHI):
     normal = np.zeros((n, 2))
     fs = np.flatnonzero(cls == FREE_SURFACE)
     normal[fs] = normals[fs]
+    if lists is not None:
+        _near_surface_in_lists(cls, pos, normals, float(h), *lists, normal)
+        return cls, normal
     cand = np.flatnonzero(cls == INTERIOR)
     if fs.size and cand.size:
         offsets, nbrs = neighbour_lists(pos[cand], h, pos[fs])

@@ -472,7 +472,8 @@ class FluidSolver:
         # the classes see the whole wall, dry part included: with the wet part only, the surface particles at a
         # side wall take a normal tilted towards the wall and their tangential shifts push them along it
         # (largest speed in the tank 0.013 instead of 0.0016 sqrt(gH) at 1 s)
-        cls, normal = classify(div_r, nn, x, surface_normals(gpsi), self.model.near_surface_factor * h)
+        near = self.model.near_surface_factor * h
+        cls, normal = classify(div_r, nn, x, surface_normals(gpsi), near, lists=ff if near <= radius else None)
         self.cls = cls
         if self.shifting is None:
             return x, v, p, 0

@@ -180,6 +180,9 @@ def test_position_divergence_and_free_surface_classes():
 
     normals = surface_normals(grad_psi)
     cls, normal = classify(divr, sc.n_neighbours(), sc.fluid, normals, H)
+    # with the fluid's own lists (within 2h) instead of a search within h: the same classes and normals
+    cls2, normal2 = classify(divr, sc.n_neighbours(), sc.fluid, normals, H, lists=sc.lists[0][:2])
+    assert np.array_equal(cls2, cls) and np.array_equal(normal2, normal)
     assert cls.dtype == np.int8
     depth = (ny - 1 - r) * DX  # distance to the top row
     near = lattice & (depth > 0) & (depth < H)
