@@ -81,7 +81,8 @@ def amg_bicgstab(A, b, x0, atol: float, maxiter: int, flat: FlatHierarchy):
     code CONVERGED, NOT_CONVERGED (maxiter reached) or a breakdown (RHO_BREAKDOWN, OMEGA_BREAKDOWN)."""
     x = np.array(x0, dtype=np.float64)
     iterations, code = _bicgstab(A.data.astype(np.float64, copy=False), A.indices.astype(np.int64),
-                                 A.indptr.astype(np.int64), np.asarray(b, dtype=np.float64), x, float(atol),
+                                 A.indptr.astype(np.int64), bool(A.has_canonical_format),
+                                 np.asarray(b, dtype=np.float64), x, float(atol),
                                  int(maxiter), *flat.arrays())
     return x, int(iterations), int(code)
 
@@ -91,7 +92,7 @@ def vcycle(A, b, flat: FlatHierarchy) -> np.ndarray:
     z = np.zeros(len(b))
     work = _work(flat.offsets)
     _vcycle(A.data.astype(np.float64, copy=False), A.indices.astype(np.int64), A.indptr.astype(np.int64),
-            np.asarray(b, dtype=np.float64), z, *work, *flat.arrays())
+            bool(A.has_canonical_format), np.asarray(b, dtype=np.float64), z, *work, *flat.arrays())
     return z
 
 
@@ -176,6 +177,29 @@ def _gauss_seidel(data, indices, indptr, x, b, forward):
 
 
 @nb.njit(cache=True)
+def _forward_from_zero(data, indices, indptr, x, b):
+    """x = 0, then one forward Gauss-Seidel sweep on a matrix whose rows are sorted by column: the same bits as
+    _gauss_seidel(forward=True) from zero, which reads x_j = 0 for every column j above the row; the row is read
+    only up to its diagonal (the finest level's first sweep of every V-cycle: the captured dam-break solve 5.8-6.3
+    -> 5.3-5.6 ms on one thread). pyamg's coarser levels come unsorted and keep the full sweep."""
+    n = len(indptr) - 1
+    for i in range(n):
+        x[i] = 0.0
+    for i in range(n):
+        rsum = 0.0
+        diag = 0.0
+        jj = indptr[i]
+        end = indptr[i + 1]
+        while jj < end and indices[jj] < i:
+            rsum += data[jj] * x[indices[jj]]
+            jj += 1
+        if jj < end and indices[jj] == i:
+            diag = data[jj]
+        if diag != 0.0:
+            x[i] = (b[i] - rsum) / diag
+
+
+@nb.njit(cache=True)
 def _level(parts_data, parts_indices, parts_indptr, nz_start, ptr_start, k):
     """Views of matrix k of a concatenated set."""
     return (parts_data[nz_start[k]:nz_start[k + 1]], parts_indices[nz_start[k]:nz_start[k + 1]],
@@ -192,11 +216,11 @@ def _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, 
 
 
 @nb.njit(cache=True)
-def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
+def _vcycle(a0_data, a0_indices, a0_indptr, sorted0, b0, z, xs, bs, rs, sizes, offsets,
             a_data, a_indices, a_indptr, a_nz, a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr,
             r_data, r_indices, r_indptr, r_nz, r_ptr, coarse_inverse):
     """z = one V-cycle from zero on A0 z = b0. xs, bs, rs: work space of every level's size, laid out by
-    `offsets`. Level 0 is A0 with b0 and z themselves."""
+    `offsets`. Level 0 is A0 with b0 and z themselves; sorted0: its rows are sorted by column, each column once."""
     levels = len(sizes)
     if levels == 1:   # the whole system is the coarsest level
         _dense_product(coarse_inverse, b0, z)
@@ -205,8 +229,11 @@ def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
     for lv in range(levels - 1):
         ad, ai, ap, x, b = _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, a_indices,
                                    a_indptr, a_nz, a_ptr)
-        x[:] = 0.0
-        _gauss_seidel(ad, ai, ap, x, b, True)
+        if lv == 0 and sorted0:
+            _forward_from_zero(ad, ai, ap, x, b)
+        else:
+            x[:] = 0.0
+            _gauss_seidel(ad, ai, ap, x, b, True)
         r = rs[offsets[lv]:offsets[lv + 1]]
         _residual(ad, ai, ap, x, b, r)
         rd, ri, rp = _level(r_data, r_indices, r_indptr, r_nz, r_ptr, lv)
@@ -227,7 +254,7 @@ def _vcycle(a0_data, a0_indices, a0_indptr, b0, z, xs, bs, rs, sizes, offsets,
 
 
 @nb.njit(cache=True)
-def _bicgstab(data, indices, indptr, b, x, atol, maxiter, sizes, offsets,
+def _bicgstab(data, indices, indptr, sorted0, b, x, atol, maxiter, sizes, offsets,
               a_data, a_indices, a_indptr, a_nz, a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr,
               r_data, r_indices, r_indptr, r_nz, r_ptr, coarse_inverse):
     """scipy.sparse.linalg.bicgstab's recursion with M = one V-cycle; x updated in place. Returns (iterations
@@ -265,7 +292,7 @@ def _bicgstab(data, indices, indptr, b, x, atol, maxiter, sizes, offsets,
                 p[i] = q + r[i]
         else:
             p[:] = r
-        _vcycle(data, indices, indptr, p, phat, xs, bs, rs, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
+        _vcycle(data, indices, indptr, sorted0, p, phat, xs, bs, rs, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
                 a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr, r_data, r_indices, r_indptr, r_nz, r_ptr,
                 coarse_inverse)
         _matvec(data, indices, indptr, phat, v)
@@ -280,7 +307,7 @@ def _bicgstab(data, indices, indptr, b, x, atol, maxiter, sizes, offsets,
             for i in range(n):
                 x[i] += alpha * phat[i]
             return iteration, CONVERGED
-        _vcycle(data, indices, indptr, s, shat, xs, bs, rs, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
+        _vcycle(data, indices, indptr, sorted0, s, shat, xs, bs, rs, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
                 a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr, r_data, r_indices, r_indptr, r_nz, r_ptr,
                 coarse_inverse)
         _matvec(data, indices, indptr, shat, t)

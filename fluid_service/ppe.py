@@ -261,7 +261,7 @@ def stacked_csr(parts, shape):
     A = sp.csr_matrix((np.concatenate([d for _, _, d in parts]),
                        np.concatenate([i for _, i, _ in parts]).astype(index, copy=False),
                        np.concatenate(indptr).astype(index)), shape=shape)
-    A.has_sorted_indices = True
+    A.has_canonical_format = True    # each row by ascending column, each column once (the V-cycle relies on it)
     return A
 
 

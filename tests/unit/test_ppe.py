@@ -297,6 +297,18 @@ def test_the_compiled_bicgstab_takes_scipys_iterations_to_the_same_solution():
     assert (iterations, code) == (2, multigrid.NOT_CONVERGED)
 
 
+def test_the_first_sweep_from_zero_on_sorted_rows_is_the_full_sweeps_to_the_bit():
+    from sphfsi.fluid_service import multigrid
+    A, b = _larger_nonsymmetric(seed=9)
+    A = A.tocsr()
+    A.sort_indices()
+    data, indices, indptr = A.data, A.indices.astype(np.int64), A.indptr.astype(np.int64)
+    full, short = np.zeros(len(b)), np.full(len(b), np.nan)   # the short sweep zeroes x itself
+    multigrid._gauss_seidel(data, indices, indptr, full, b, True)
+    multigrid._forward_from_zero(data, indices, indptr, short, b)
+    assert np.array_equal(full, short) and np.abs(full).max() > 0
+
+
 def test_a_system_of_one_level_is_solved_by_its_coarse_inverse():
     from sphfsi.fluid_service import multigrid
     A, b = nonsymmetric_problem(2)   # 900 rows: pyamg coarsens once or not at all; cut it to one level
