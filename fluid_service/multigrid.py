@@ -98,8 +98,10 @@ def vcycle(A, b, flat: FlatHierarchy) -> np.ndarray:
 
 @nb.njit(cache=True)
 def _work(offsets):
+    """Every level's unknowns, right-hand sides and residuals, and where each finest-level row's diagonal
+    starts (_forward_from_zero)."""
     total = offsets[-1]
-    return np.zeros(total), np.zeros(total), np.zeros(total)
+    return np.zeros(total), np.zeros(total), np.zeros(total), np.zeros(offsets[1], dtype=np.int64)
 
 
 # Rows from which a product or residual runs on numba's threads: each row's sum is the same whichever thread forms
@@ -177,11 +179,13 @@ def _gauss_seidel(data, indices, indptr, x, b, forward):
 
 
 @nb.njit(cache=True)
-def _forward_from_zero(data, indices, indptr, x, b):
+def _forward_from_zero(data, indices, indptr, x, b, lower, split):
     """x = 0, then one forward Gauss-Seidel sweep on a matrix whose rows are sorted by column: the same bits as
     _gauss_seidel(forward=True) from zero, which reads x_j = 0 for every column j above the row; the row is read
     only up to its diagonal (the finest level's first sweep of every V-cycle: the captured dam-break solve 5.8-6.3
-    -> 5.3-5.6 ms on one thread). pyamg's coarser levels come unsorted and keep the full sweep."""
+    -> 5.3-5.6 ms on one thread). pyamg's coarser levels come unsorted and keep the full sweep.
+    Keeps each row's sum below the diagonal (lower) and where the rest of the row starts (split): the residual
+    that follows goes on from there (_residual_from_lower)."""
     n = len(indptr) - 1
     for i in range(n):
         x[i] = 0.0
@@ -193,10 +197,37 @@ def _forward_from_zero(data, indices, indptr, x, b):
         while jj < end and indices[jj] < i:
             rsum += data[jj] * x[indices[jj]]
             jj += 1
+        lower[i] = rsum
+        split[i] = jj
         if jj < end and indices[jj] == i:
             diag = data[jj]
         if diag != 0.0:
             x[i] = (b[i] - rsum) / diag
+
+
+@nb.njit(cache=True, inline="always")
+def _rest_of_row(data, indices, indptr, x, b, lower, split, i):
+    s = lower[i]      # the sum below the diagonal, as _row_dot forms it (x there has not changed since)
+    for jj in range(split[i], indptr[i + 1]):
+        s += data[jj] * x[indices[jj]]
+    return b[i] - s
+
+
+@nb.njit(cache=True, parallel=True)
+def _residual_from_lower_threads(data, indices, indptr, x, b, lower, split, r):
+    for i in nb.prange(len(indptr) - 1):
+        r[i] = _rest_of_row(data, indices, indptr, x, b, lower, split, i)
+
+
+@nb.njit(cache=True)
+def _residual_from_lower(data, indices, indptr, x, b, lower, split, r):
+    """r = b - A x after _forward_from_zero, the same bits as _residual: each row's sum goes on from the part
+    below the diagonal that the sweep formed (the x it read is final), so only the rest of the row is read."""
+    if len(indptr) - 1 >= PARALLEL_ROWS:
+        _residual_from_lower_threads(data, indices, indptr, x, b, lower, split, r)
+        return
+    for i in range(len(indptr) - 1):
+        r[i] = _rest_of_row(data, indices, indptr, x, b, lower, split, i)
 
 
 @nb.njit(cache=True)
@@ -216,11 +247,11 @@ def _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, 
 
 
 @nb.njit(cache=True)
-def _vcycle(a0_data, a0_indices, a0_indptr, sorted0, b0, z, xs, bs, rs, sizes, offsets,
+def _vcycle(a0_data, a0_indices, a0_indptr, sorted0, b0, z, xs, bs, rs, split, sizes, offsets,
             a_data, a_indices, a_indptr, a_nz, a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr,
             r_data, r_indices, r_indptr, r_nz, r_ptr, coarse_inverse):
     """z = one V-cycle from zero on A0 z = b0. xs, bs, rs: work space of every level's size, laid out by
-    `offsets`. Level 0 is A0 with b0 and z themselves; sorted0: its rows are sorted by column, each column once."""
+    `offsets`, and split of the finest level's (_work). Level 0 is A0 with b0 and z themselves; sorted0: its rows are sorted by column, each column once."""
     levels = len(sizes)
     if levels == 1:   # the whole system is the coarsest level
         _dense_product(coarse_inverse, b0, z)
@@ -229,13 +260,15 @@ def _vcycle(a0_data, a0_indices, a0_indptr, sorted0, b0, z, xs, bs, rs, sizes, o
     for lv in range(levels - 1):
         ad, ai, ap, x, b = _system(lv, a0_data, a0_indices, a0_indptr, b0, z, xs, bs, offsets, a_data, a_indices,
                                    a_indptr, a_nz, a_ptr)
+        r = rs[offsets[lv]:offsets[lv + 1]]
         if lv == 0 and sorted0:
-            _forward_from_zero(ad, ai, ap, x, b)
+            lower = xs[offsets[0]:offsets[1]]    # level 0's unknowns are z: its room in xs is free
+            _forward_from_zero(ad, ai, ap, x, b, lower, split)
+            _residual_from_lower(ad, ai, ap, x, b, lower, split, r)
         else:
             x[:] = 0.0
             _gauss_seidel(ad, ai, ap, x, b, True)
-        r = rs[offsets[lv]:offsets[lv + 1]]
-        _residual(ad, ai, ap, x, b, r)
+            _residual(ad, ai, ap, x, b, r)
         rd, ri, rp = _level(r_data, r_indices, r_indptr, r_nz, r_ptr, lv)
         _matvec(rd, ri, rp, r, bs[offsets[lv + 1]:offsets[lv + 2]])
     # coarsest: its dense inverse
@@ -260,7 +293,7 @@ def _bicgstab(data, indices, indptr, sorted0, b, x, atol, maxiter, sizes, offset
     """scipy.sparse.linalg.bicgstab's recursion with M = one V-cycle; x updated in place. Returns (iterations
     completed, code)."""
     n = len(b)
-    xs, bs, rs = _work(offsets)
+    xs, bs, rs, split = _work(offsets)
     r = np.empty(n)
     if np.any(x != 0.0):
         _residual(data, indices, indptr, x, b, r)
@@ -292,7 +325,7 @@ def _bicgstab(data, indices, indptr, sorted0, b, x, atol, maxiter, sizes, offset
                 p[i] = q + r[i]
         else:
             p[:] = r
-        _vcycle(data, indices, indptr, sorted0, p, phat, xs, bs, rs, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
+        _vcycle(data, indices, indptr, sorted0, p, phat, xs, bs, rs, split, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
                 a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr, r_data, r_indices, r_indptr, r_nz, r_ptr,
                 coarse_inverse)
         _matvec(data, indices, indptr, phat, v)
@@ -307,7 +340,7 @@ def _bicgstab(data, indices, indptr, sorted0, b, x, atol, maxiter, sizes, offset
             for i in range(n):
                 x[i] += alpha * phat[i]
             return iteration, CONVERGED
-        _vcycle(data, indices, indptr, sorted0, s, shat, xs, bs, rs, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
+        _vcycle(data, indices, indptr, sorted0, s, shat, xs, bs, rs, split, sizes, offsets, a_data, a_indices, a_indptr, a_nz,
                 a_ptr, p_data, p_indices, p_indptr, p_nz, p_ptr, r_data, r_indices, r_indptr, r_nz, r_ptr,
                 coarse_inverse)
         _matvec(data, indices, indptr, shat, t)

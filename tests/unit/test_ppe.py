@@ -305,8 +305,14 @@ def test_the_first_sweep_from_zero_on_sorted_rows_is_the_full_sweeps_to_the_bit(
     data, indices, indptr = A.data, A.indices.astype(np.int64), A.indptr.astype(np.int64)
     full, short = np.zeros(len(b)), np.full(len(b), np.nan)   # the short sweep zeroes x itself
     multigrid._gauss_seidel(data, indices, indptr, full, b, True)
-    multigrid._forward_from_zero(data, indices, indptr, short, b)
+    lower, split = np.empty(len(b)), np.empty(len(b), dtype=np.int64)
+    multigrid._forward_from_zero(data, indices, indptr, short, b, lower, split)
     assert np.array_equal(full, short) and np.abs(full).max() > 0
+    # and the residual that goes on from the sweep's sums below the diagonal is the full product's
+    r_full, r_short = np.empty(len(b)), np.empty(len(b))
+    multigrid._residual(data, indices, indptr, full, b, r_full)
+    multigrid._residual_from_lower(data, indices, indptr, short, b, lower, split, r_short)
+    assert np.array_equal(r_full, r_short) and np.abs(r_full).max() > 0
 
 
 def test_a_system_of_one_level_is_solved_by_its_coarse_inverse():
