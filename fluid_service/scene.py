@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from sphfsi.core.allocation import keep_freed_memory
 from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.geometry import GeometryError, find_overlaps, inside_box, lattice_block, wall_layers
@@ -197,6 +198,7 @@ def build_parts(case: Case):
 
 
 def build_solver(case: Case, source: str) -> FluidSolver:
+    keep_freed_memory()   # the step's large arrays reused from the heap, not mapped afresh (core/allocation.py)
     walls = build_walls(case, source)
     if case.coupled:
         walls = [_without_solid(w, case) for w in walls]
