@@ -3,7 +3,7 @@
     python benchmarks/fluid_step.py [--sizes 70 140 280] [--steps 20] [--threads 2,1]
 
 Scene: the dam break of cases/dam_break.toml scaled to n x 2n fluid particles (column L x 2L, tank 4L long,
-default parts: free-surface shifting, kernel correction, AMG PPE to rtol 1e-8), numba's parallel loops on.
+default parts: free-surface shifting, kernel correction, AMG PPE to the default rtol), numba's parallel loops on.
 The first 5 steps (compilation, start-up) are not timed; then `--steps` steps of the collapsing column are.
 Reports wall time per step, particle-steps per second, PPE time share and iterations, and the growth exponent
 of the cost per step between sizes (target: no faster than N^1.1), at each thread count of `--threads`, one
