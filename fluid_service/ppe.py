@@ -71,9 +71,11 @@ def assemble_ppe_block(pos_a, pos_b, vol_b, offsets, nbrs, grad, h, row_offset, 
 
 
 def build_matrix(blocks, positions, volumes, h, alpha=None):
-    """The PPE matrix over several particle sets, as scipy.sparse CSR (matrix_triplets' entries)."""
+    """The PPE matrix over several particle sets, as scipy.sparse CSR (matrix_triplets' entries): any query and
+    source sets, for tests and benchmarks. The fluid step builds its rows from the pair lists directly
+    (laplacian_rows, grouped_rows), the same matrix to the bit."""
     rows, cols, vals, n = matrix_triplets(blocks, positions, volumes, h, alpha)
-    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+    return csr_from_triplets(rows, cols, vals, (n, n))
 
 
 def matrix_triplets(blocks, positions, volumes, h, alpha=None):
@@ -267,8 +269,8 @@ def stacked_csr(parts, shape):
 
 def csr_from_triplets(rows, cols, vals, shape):
     """scipy CSR of COO triplets with sorted column indices, the matrix coo_matrix(...).tocsr() gives, built in
-    one compiled pass instead of scipy's conversions, sort and index-type checks (about 2 ms of the dam break's
-    29 ms step at 3 200 particles). Triplets that repeat an entry go through scipy, which sums them."""
+    one compiled pass instead of scipy's conversions, sort and index-type checks. Triplets that repeat an entry
+    go through scipy, which sums them."""
     n_rows, n_cols = shape
     if max(n_rows, n_cols, len(vals)) >= 2 ** 31:
         return sp.coo_matrix((vals, (rows, cols)), shape=shape).tocsr()
