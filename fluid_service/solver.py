@@ -366,7 +366,7 @@ class FluidSolver:
         """The PPE matrix (CSR, rows by ascending column) and right-hand side: the fluid rows of Eq. 12 weighted
         by alpha (Eq. 20-21), then each boundary set's rows. Built row by row from the pair lists, the matrix that
         ppe.matrix_triplets and csr_from_triplets make of the same pairs (tests/unit/test_ppe.py), without
-        their triplets, scatter and sort (1.7 of the dam break's 19 ms step on one thread)."""
+        their triplets, scatter and sort."""
         m = self.model
         nf = len(xs)
         B = self.boundaries
