@@ -124,8 +124,11 @@ def test_fluid_step_log_has_a_row_per_step(short_dam_break):
 
 
 def test_fluid_step_log_shows_every_ppe_solved_to_its_tolerance(short_dam_break):
+    from sphfsi.core.case.schema import PressureSolverSettings
     _, header, rows, _ = short_dam_break
-    assert np.all(rows[:, header.index("ppe_residual")] <= 1e-8) and np.all(rows[:, 3] >= 1)
+    tolerance = PressureSolverSettings().rtol          # the case leaves the PPE's tolerance at its default
+    assert np.all(rows[:, header.index("ppe_residual")] <= tolerance) and np.all(rows[:, 3] >= 1)
+    assert rows[:, header.index("ppe_residual")].max() > 1e-3 * tolerance   # solved to it, not far below
 
 
 # ------------------------------------------------------------------------------ the coupled gate (over ZeroMQ)
