@@ -37,6 +37,7 @@ of this client sends them every quarter of `heartbeat_interval`, coupler/heartbe
 
 Not thread-safe: one RemoteParticipant per thread.
 """
+import functools
 import math
 import time
 
@@ -298,6 +299,8 @@ class RemoteParticipant:
         self.service_info = info
         self.service_pid = info.get("pid")
         self.capabilities = tuple(op for op in info["capabilities"] if op in OPERATIONS)
+        # operations the served participant lacks are hidden, as they would be on the in-process object
+        self.__class__ = _served_class(tuple(op for op in OPERATIONS if op not in self.capabilities))
         # with a service that takes batches: calls that answer nothing wait for the next request, an advance
         # brings back the interface answers (module docstring)
         self.batching = "batch" in (info.get("service_operations") or ())
@@ -317,15 +320,6 @@ class RemoteParticipant:
             self._channel.close()
             raise RemoteError(wire.BAD_MESSAGE, f"{self.who} at {self.endpoint}: handshake: {e}",
                               self.endpoint) from None
-
-    # operations the served participant lacks are hidden, as they would be on the in-process object
-    def __getattribute__(self, name):
-        if name in OPERATIONS:
-            caps = object.__getattribute__(self, "__dict__").get("capabilities")
-            if caps is not None and name not in caps:
-                raise AttributeError(f"the {object.__getattribute__(self, 'kind')} participant at "
-                                     f"{object.__getattribute__(self, 'endpoint')} has no operation '{name}'")
-        return object.__getattribute__(self, name)
 
     def offers(self, op: str) -> bool:
         return op in self.capabilities
@@ -512,6 +506,30 @@ class RemoteParticipant:
 
     def __repr__(self):
         return f"RemoteParticipant({self.endpoint!r}, {self.kind!r})"
+
+
+class _Missing:
+    """A contract operation the served participant lacks, on its RemoteParticipant: reading it raises
+    AttributeError, so that hasattr() says False as it would of the in-process participant."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        raise AttributeError(f"the {obj.kind} participant at {obj.endpoint} has no operation '{self.name}'")
+
+
+@functools.lru_cache(maxsize=None)
+def _served_class(missing: tuple) -> type:
+    """RemoteParticipant with the operations `missing` hidden: a participant's class once its handshake named
+    what it offers. (A __getattribute__ testing every attribute read cost 70 calls and about 0.1 ms per coupling
+    window; this costs nothing per read.)"""
+    if not missing:
+        return RemoteParticipant
+    return type("RemoteParticipant", (RemoteParticipant,), {"__module__": __name__,
+                                                            **{op: _Missing(op) for op in missing}})
 
 
 for _op in OPERATIONS.values():

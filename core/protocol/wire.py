@@ -25,6 +25,7 @@ Decoded arrays are writable copies. The participant operations and their argumen
 Encoding an unsupported value and decoding anything malformed both raise WireError (and nothing else);
 WireError.code is one of the error codes below, WireError.seq the request's sequence number when it was read.
 """
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,8 +82,8 @@ def _default(obj):
         if obj.dtype.kind not in _ARRAY_KINDS or obj.dtype.fields is not None:
             raise TypeError(f"numpy arrays of dtype {obj.dtype} cannot be sent (numeric and bool only)")
         # tobytes() gives the C-ordered bytes whatever the layout (views, Fortran order, 0-d)
-        return msgpack.ExtType(ARRAY_EXT, msgpack.packb([obj.dtype.str, list(obj.shape), obj.tobytes(order="C")],
-                                                        use_bin_type=True))
+        return msgpack.ExtType(ARRAY_EXT, _packers()[1].pack([obj.dtype.str, list(obj.shape),
+                                                               obj.tobytes(order="C")]))
     if isinstance(obj, np.generic):
         value = obj.item()
         if isinstance(value, (bool, int, float, str, bytes)):
@@ -113,10 +114,27 @@ def _ext_hook(code: int, data: bytes):
     return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
 
 
+_local = threading.local()
+
+
+def _packers() -> tuple:
+    """This thread's (message packer, array-header packer). msgpack.packb makes a Packer, and with it a 256 KiB
+    buffer, per call: outside a process that keeps freed memory (core/allocation.py) each is an mmap and its
+    page faults, 102 us for a message of two (410, 2) arrays against 30 us from a kept Packer. A Packer is not
+    thread-safe (the coupler's heartbeat threads encode too), hence one pair per thread; the array's header
+    has a packer of its own, as it is packed from inside the message packer's call. A Packer resets its buffer
+    after each message and after a failed one."""
+    packers = getattr(_local, "packers", None)
+    if packers is None:
+        packers = _local.packers = (msgpack.Packer(default=_default, use_bin_type=True),
+                                    msgpack.Packer(use_bin_type=True))
+    return packers
+
+
 def encode(obj: Any) -> bytes:
     """Any value made of the types listed in the module docstring -> bytes. Raises WireError."""
     try:
-        return msgpack.packb(obj, default=_default, use_bin_type=True)
+        return _packers()[0].pack(obj)
     except WireError:
         raise
     except Exception as e:  # TypeError, OverflowError, ValueError from msgpack or _default

@@ -177,3 +177,47 @@ def test_unencodable_values_give_wire_error(value):
 def test_decode_rejects_non_bytes():
     with pytest.raises(wire.WireError):
         wire.decode("a string")
+
+
+def _reference_bytes(value) -> bytes:
+    """The message as msgpack.packb makes it afresh, arrays as the module docstring lays them out."""
+    def array(obj):
+        return msgpack.ExtType(wire.ARRAY_EXT, msgpack.packb([obj.dtype.str, list(obj.shape), obj.tobytes()],
+                                                             use_bin_type=True))
+    return msgpack.packb(value, default=array, use_bin_type=True)
+
+
+def test_a_failed_encoding_leaves_nothing_behind_for_the_next_message():
+    # the packers are kept from message to message: a message that fails half-way must not leak into the next
+    value = {"x": np.arange(6.0).reshape(3, 2), "n": 3}
+    for _ in range(3):
+        with pytest.raises(wire.WireError):
+            wire.encode({"x": np.arange(4.0), "bad": object()})
+        assert wire.encode(value) == _reference_bytes(value)
+
+
+def test_threads_encoding_at_once_each_get_their_own_message():
+    # (the coupler's heartbeat threads encode beside its main thread); threads switched as often as Python can,
+    # so that one thread's message is interrupted by another's inside the packer
+    import sys
+    import threading
+    messages = [{"k": k, "a": np.full((50, 2), float(k))} for k in range(8)]
+    wrong = []
+
+    def encode_many(msg):
+        for _ in range(200):
+            if wire.encode(msg) != _reference_bytes(msg):
+                wrong.append(msg["k"])
+                return
+
+    threads = [threading.Thread(target=encode_many, args=(m,)) for m in messages]
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert wrong == []
