@@ -8,6 +8,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .reductions import all_finite
+
 # A dense cell grid is the fastest structure for a compact 2-D particle cloud; a cloud spread far beyond its
 # particle count (a stray particle kilometres away) would make it huge, so refuse instead of allocating.
 MAX_CELLS_PER_SOURCE = 64
@@ -130,7 +132,7 @@ def neighbour_lists(query: np.ndarray, radius: float, source: np.ndarray | None 
         raise ValueError(f"neighbour search radius must be positive, got {radius}")
     if src.shape[0] == 0 or query.shape[0] == 0:
         return np.zeros(query.shape[0] + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    if not (np.isfinite(src).all() and np.isfinite(query).all()):
+    if not (all_finite(query) and (same or all_finite(src))):
         raise ValueError("neighbour search given non-finite particle positions")
     x0, y0, nx, ny = _grid(src, radius)
     cell_start, order = _bin_sources(src, radius, x0, y0, nx, ny)

@@ -30,6 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from sphfsi.core.neighbours import bucket_offsets
+from sphfsi.core.reductions import all_finite
 
 from . import multigrid
 
@@ -415,11 +416,12 @@ class PressureSolver:
         """Returns (p, info), info = {"iterations", "residual", "method", "setup_seconds", "solve_seconds"}.
         `anchored`: the caller has given every connected group a Dirichlet row already (the fluid step does,
         solver._anchor), so the group search (4 ms a step at 10 000 particles) is not repeated here."""
-        A = sp.csr_matrix(A)
+        if not isinstance(A, sp.csr_matrix):
+            A = sp.csr_matrix(A)
         b = np.asarray(b, dtype=np.float64)
         if b.shape != (A.shape[0],):
             raise ValueError(f"right-hand side has shape {b.shape}, matrix is {A.shape}")
-        if not np.isfinite(b).all():
+        if not all_finite(b):
             raise PPEError(f"{self.method}: right-hand side is not finite")
         if self.check:
             check_anchored(A, search_groups=not anchored)
@@ -429,9 +431,9 @@ class PressureSolver:
             return np.zeros_like(b), info
         if self.method == "direct":
             p, iters, t_setup, t_solve = self._direct(A, b)
-        else:
-            p, iters, t_setup, t_solve = self._krylov(A, b, x0, bnorm)
-        res = self._residual(A, p, b, bnorm)
+            res = self._residual(A, p, b, bnorm)
+        else:   # the Krylov loop's last recomputed residual, that of the p it returns
+            p, iters, t_setup, t_solve, res = self._krylov(A, b, x0, bnorm)
         info.update(iterations=int(iters), residual=float(res), setup_seconds=t_setup, solve_seconds=t_solve)
         if not res <= self.rtol:
             raise PPEError(f"PPE solver {self.method} did not converge: relative residual {res:.3e} > rtol "
@@ -440,7 +442,7 @@ class PressureSolver:
 
     @staticmethod
     def _residual(A, p, b, bnorm):
-        if not np.isfinite(p).all():
+        if not all_finite(p):
             return math.inf
         return np.linalg.norm(A @ p - b) / bnorm
 
@@ -552,9 +554,9 @@ class PressureSolver:
         t1 = time.perf_counter()
         x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
         if M is None:   # AMG through multigrid.py
-            x, count = self._compiled(A, b, x, bnorm)
+            x, count, res = self._compiled(A, b, x, bnorm)
             self._counted(count)
-            return x, count, t1 - t0, time.perf_counter() - t1
+            return x, count, t1 - t0, time.perf_counter() - t1, res
         count = [0]
 
         def tick(_):
@@ -563,6 +565,7 @@ class PressureSolver:
         # The Krylov recursions test their own updated residual, which drifts from the true one; restart from
         # the current iterate (a few times at most) until the recomputed residual meets rtol.
         inner = 0.5 * self.rtol
+        res = None
         for _ in range(4):
             left = self.max_iterations - count[0]
             if left <= 0:
@@ -579,12 +582,15 @@ class PressureSolver:
             inner *= 0.2
         if self.method == "amg":
             self._counted(count[0])
-        return x, count[0], t1 - t0, time.perf_counter() - t1
+        if res is None:   # no iteration allowed: the residual of the first guess
+            res = self._residual(A, x, b, bnorm)
+        return x, count[0], t1 - t0, time.perf_counter() - t1, res
 
     def _compiled(self, A, b, x, bnorm):
-        """_krylov's restarts with multigrid.amg_bicgstab: (x, iterations)."""
+        """_krylov's restarts with multigrid.amg_bicgstab: (x, iterations, its recomputed residual)."""
         count = 0
         inner = 0.5 * self.rtol
+        res = None
         for _ in range(4):
             left = self.max_iterations - count
             if left <= 0:
@@ -595,4 +601,6 @@ class PressureSolver:
             if not math.isfinite(res) or res <= self.rtol:
                 break
             inner *= 0.2
-        return x, count
+        if res is None:
+            res = self._residual(A, x, b, bnorm)
+        return x, count, res

@@ -20,6 +20,7 @@ import numpy as np
 
 from sphfsi.core.kernel import SUPPORT, pair_gradients, pair_kernels
 from sphfsi.core.neighbours import neighbour_lists, reversed_lists
+from sphfsi.core.reductions import all_finite, any_outside, largest_norm
 
 from . import operators as op
 from .boundary import (BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, robin_entries, shepard_average,
@@ -109,7 +110,7 @@ class FluidSolver:
         m = self.model
         limits = {"dt_max": m.dt_max}
         if len(self.v):
-            vmax = float(np.sqrt((self.v ** 2).sum(axis=1)).max())
+            vmax = largest_norm(self.v)
             if vmax > 0:
                 limits["cfl"] = m.cfl * m.h / vmax
         nu = m.viscosity + float(self.last.get("nu_t_max", 0.0))
@@ -140,7 +141,7 @@ class FluidSolver:
         while self.t < t_end - 1e-12 * max(1.0, abs(t_end)):
             dt, limit, _ = self.time_step_limits()
             if not dt >= m.dt_min:
-                vmax = float(np.sqrt((self.v ** 2).sum(axis=1)).max()) if len(self.v) else 0.0
+                vmax = largest_norm(self.v)
                 raise FluidInstability(f"time step {dt:.3g} s fell below dt_min = {m.dt_min:.3g} s at t = "
                                        f"{self.t:.6g} s (largest fluid speed {vmax:.4g} m/s, largest "
                                        f"acceleration {self._acc_max:.4g} m/s^2)")
@@ -164,9 +165,11 @@ class FluidSolver:
         """A fluid speed far beyond the scene's physical scale is a blow-up starting: stop now, not steps later at
         dt_min with the nonsense written out meanwhile (the dam break without shifting wrote 5-46 m/s for 28 ms)."""
         m = self.model
-        moving = [float(np.sqrt((b.v ** 2).sum(axis=1)).max()) for b in self.boundaries if b.moving and len(b)]
+        moving = [largest_norm(b.v) for b in self.boundaries if b.moving and len(b)]
         scale = max([m.speed_scale] + moving)
         if scale <= 0.0 or not len(self.v):
+            return
+        if not largest_norm(self.v) > m.speed_limit * scale:
             return
         speed = np.sqrt((self.v ** 2).sum(axis=1))
         j = int(np.argmax(speed))
@@ -206,9 +209,9 @@ class FluidSolver:
         if dom is None or not len(self.x):
             return
         lo, hi, leaving = dom
-        out = ((self.x < lo) | (self.x > hi)).any(axis=1)
-        if not out.any():
+        if not any_outside(self.x, lo, hi):
             return
+        out = ((self.x < lo) | (self.x > hi)).any(axis=1)
         if leaving == "remove":
             self.removed += int(out.sum())
             self.remove(out)
@@ -268,9 +271,9 @@ class FluidSolver:
         u_star_s = [u_star] + [shepard_average(om, u_star, *lists) for om, lists in zip(omega, bf)]
         for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, u_star_s):
             op.divergence(xs, u_star, L, x_b, u_b, vol_b, offsets, nbrs, grad, div_u)
-        A, rhs = self._assemble(xs, u_star, alpha, div_u, S, bf, omega, dt)
+        A, rhs, diag = self._assemble(xs, u_star, alpha, div_u, S, bf, omega, dt)
         if self.model.surface_pressure == "half_spacing":
-            rhs[:nf] += (1.0 - alpha) * A.diagonal()[:nf] * self._surface_pressure(S)
+            rhs[:nf] += (1.0 - alpha) * diag * self._surface_pressure(S)
         A, rhs, anchored = self._anchor(A, rhs, div_r)
         x0 = np.concatenate([self.p] + [b.p for b in B])
         P, info = self.ppe.solve(A, rhs, x0, anchored=True)
@@ -290,14 +293,14 @@ class FluidSolver:
         # classes at the new positions, then the shift (section 3)
         x_new, v_new, p_f, n_shifted = self._classify_and_shift(x_new, v_new, p_f, radius, dt)
         for name, arr in (("velocity", v_new), ("position", x_new), ("pressure", p_f)):
-            if not np.isfinite(arr).all():
+            if not all_finite(arr):
                 bad = int(np.nonzero(~np.isfinite(arr).reshape(nf, -1).all(axis=1))[0][0])
                 raise FluidInstability(f"non-finite {name} at fluid particle {bad} (position "
                                        f"{self.x[bad, 0]:.6g}, {self.x[bad, 1]:.6g}) in step {self.steps + 1}, "
                                        f"t = {self.t + dt:.6g} s")
         self._acc_prev = (v_new - self.v) / dt
         self.x, self.v, self.p = x_new, v_new, p_f
-        self._acc_max = float(np.sqrt((acc ** 2).sum(axis=1)).max()) if nf else 0.0
+        self._acc_max = largest_norm(acc)
         self.t += dt
         self.steps += 1
         self.last = {"dt": dt, "dt_limit": dt_limit, "ppe_iterations": info["iterations"],
@@ -363,8 +366,8 @@ class FluidSolver:
         return L
 
     def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt):
-        """The PPE matrix (CSR, rows by ascending column) and right-hand side: the fluid rows of Eq. 12 weighted
-        by alpha (Eq. 20-21), then each boundary set's rows. Built row by row from the pair lists, the matrix that
+        """The PPE matrix (CSR, rows by ascending column), its right-hand side and the diagonal of its fluid rows:
+        the fluid rows of Eq. 12 weighted by alpha (Eq. 20-21), then each boundary set's rows. Built row by row from the pair lists, the matrix that
         ppe.matrix_triplets and csr_from_triplets make of the same pairs (tests/unit/test_ppe.py), without
         their triplets, scatter and sort."""
         m = self.model
@@ -386,7 +389,7 @@ class FluidSolver:
         parts = [(indptr, indices, data)]
         rhs_f = -alpha * m.density * div_u / dt
         if not B:
-            return stacked_csr(parts, (nf, nf)), rhs_f
+            return stacked_csr(parts, (nf, nf)), rhs_f, diag
         # boundary rows, scaled like the fluid rows so that one preconditioner serves both
         scale = float(diag.mean()) if nf else 1.0
         gravity = np.asarray(m.gravity, dtype=np.float64)
@@ -410,7 +413,7 @@ class FluidSolver:
             rhs_b.append(scale * m.density * neumann_rhs(b.x, u_end, b.a, b.normal, xs, u_star, om, offsets, nbrs,
                                                                  gravity, 1.0 / dt))
             start += len(b)
-        return stacked_csr(parts, (n, n)), np.concatenate([rhs_f] + rhs_b)
+        return stacked_csr(parts, (n, n)), np.concatenate([rhs_f] + rhs_b), diag
 
     def _anchor(self, A, rhs, div_r):
         """A detached group of fluid particles whose kernels are filled by walls (a drop in a corner) has no
@@ -480,7 +483,7 @@ class FluidSolver:
         rbar = np.zeros((nf, 2))
         for x_b, vol_b, offsets, nbrs, _, wab in _each(S, values):
             op.mean_relative_position(x, x_b, vol_b, offsets, nbrs, wab, rbar)
-        travel = dt * float(np.sqrt((v ** 2).sum(axis=1)).max()) if nf else 0.0   # the fastest particle's step
+        travel = dt * largest_norm(v)   # the fastest particle's step
         dr = self.shifting.displacement(rbar, nn, cls, normal, h, travel)
         L = self._correction(S)
         gp = np.zeros((nf, 2))
