@@ -110,6 +110,19 @@ class Channel:
             raise RemoteError("bad_endpoint", f"{self.who}: cannot connect to {self.endpoint!r}: {e}",
                               self.endpoint) from None
         self.sock, self.monitor = sock, monitor
+        self._receive_timeout = None   # the socket's RCVTIMEO [ms] as last set
+
+    def _receive(self, wait: float):
+        """The reply if it comes within `wait` seconds, else None: a blocking receive with a timeout, which costs
+        a system call where a poll before each receive built a poller (about 20 us a request)."""
+        ms = max(0, int(math.ceil(wait * 1000)))
+        if ms != self._receive_timeout:
+            self.sock.setsockopt(zmq.RCVTIMEO, ms)
+            self._receive_timeout = ms
+        try:
+            return self.sock.recv()
+        except zmq.Again:
+            return None
 
     def close(self) -> None:
         if self.sock is not None:
@@ -128,7 +141,8 @@ class Channel:
 
     def _disconnected(self) -> bool:
         lost = False
-        while self.monitor.poll(0):
+        # the monitor's readiness read as a socket option: no poller built before every request
+        while self.monitor.getsockopt(zmq.EVENTS) & zmq.POLLIN:
             try:
                 event = recv_monitor_message(self.monitor)
             except zmq.ZMQError:
@@ -160,8 +174,8 @@ class Channel:
             self.sock.send(data)
             while True:
                 wait = _SLICE if deadline is None else max(0.0, min(_SLICE, deadline - time.monotonic()))
-                if self.sock.poll(int(math.ceil(wait * 1000)), zmq.POLLIN):
-                    answer = self.sock.recv()
+                answer = self._receive(wait)
+                if answer is not None:
                     break
                 if process is not None and process.poll() is not None:
                     raise self._fail("service_exited", f"{self.who} at {self.endpoint} (pid {process.pid}) exited "

@@ -500,10 +500,14 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
             return EXIT_BIND_FAILED
         service.heartbeat_endpoint = watch.heartbeat_endpoint
         log(f"serving at {endpoint} (heartbeats at {watch.heartbeat_endpoint})")
+        # a receive with a timeout, not a poll before each receive (which built a poller per request)
+        sock.setsockopt(zmq.RCVTIMEO, _POLL_MS)
         while watch.is_alive():
-            if not sock.poll(_POLL_MS, zmq.POLLIN):
+            try:
+                frames = sock.recv_multipart()
+            except zmq.Again:
                 continue
-            envelope, body = _envelope(sock.recv_multipart())
+            envelope, body = _envelope(frames)
             watch.word()
             req, reply = _one_request(body)   # read once: a heartbeat here is the watch thread's to answer
             if reply is None:
