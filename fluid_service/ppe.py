@@ -178,26 +178,18 @@ def _sort_row(indices, data, lo, hi):
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def laplacian_rows(pos_a, alpha, offsets, pair_start, nbrs, grad, pos_s, vol_s, set_start, h):
-    """The query set's rows of the PPE matrix as CSR, straight from its neighbour lists into K source sets: the
-    entries matrix_triplets and csr_from_triplets give those rows, to the bit (the same values, the diagonal
-    summed in the same order, each row by ascending column), in one pass and without the triplets.
-
-    offsets    (K, n + 1): source set k's CSR offsets of the n query particles
-    pair_start (K,): where set k's pairs start in nbrs and grad (the K lists one after the other)
-    pos_s, vol_s: the K source sets' positions and volumes one after the other, set k from set_start[k], which is
-               also its first column
-    Returns (indptr, indices, data, diagonal, where each row's diagonal entry is). The diagonal is minus the sum
-    of the row's unweighted entries, 0 for a row without neighbours (the caller gives those the mean, as
-    matrix_triplets does); the off-diagonal entries carry the row's alpha."""
+def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
     n = pos_a.shape[0]
-    sets = offsets.shape[0]
+    sets = len(offsets)
+    set_start = np.zeros(sets, dtype=np.int64)   # each source set's first column
+    for k in range(1, sets):
+        set_start[k] = set_start[k - 1] + pos_s[k - 1].shape[0]
     indptr = np.empty(n + 1, dtype=np.int64)
     indptr[0] = 0
     for a in range(n):
         count = 1
         for k in range(sets):
-            count += offsets[k, a + 1] - offsets[k, a]
+            count += offsets[k][a + 1] - offsets[k][a]
         indptr[a + 1] = indptr[a] + count
     indices = np.empty(indptr[n], dtype=np.int32)
     data = np.empty(indptr[n])
@@ -210,14 +202,14 @@ def laplacian_rows(pos_a, alpha, offsets, pair_start, nbrs, grad, pos_s, vol_s, 
         m = indptr[a]
         total = 0.0
         for k in range(sets):
-            for q in range(offsets[k, a], offsets[k, a + 1]):
-                j = pair_start[k] + q
-                col = set_start[k] + nbrs[j]
-                dx = xa - pos_s[col, 0]
-                dy = ya - pos_s[col, 1]
-                value = 2.0 * vol_s[col] * (dx * grad[j, 0] + dy * grad[j, 1]) / (dx * dx + dy * dy + eta2)
+            off, nb_k, grad_k, pos_k, vol_k = offsets[k], nbrs[k], grad[k], pos_s[k], vol_s[k]
+            for j in range(off[a], off[a + 1]):
+                b = nb_k[j]
+                dx = xa - pos_k[b, 0]
+                dy = ya - pos_k[b, 1]
+                value = 2.0 * vol_k[b] * (dx * grad_k[j, 0] + dy * grad_k[j, 1]) / (dx * dx + dy * dy + eta2)
                 total += value
-                indices[m] = col
+                indices[m] = set_start[k] + b
                 data[m] = value * alpha[a]
                 m += 1
         diagonal[a] = -total
@@ -228,6 +220,25 @@ def laplacian_rows(pos_a, alpha, offsets, pair_start, nbrs, grad, pos_s, vol_s, 
             if indices[m] == a:
                 at[a] = m
     return indptr, indices, data, diagonal, at
+
+
+def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
+    """The query set's rows of the PPE matrix as CSR, straight from its neighbour lists into K source sets: the
+    entries matrix_triplets and csr_from_triplets give those rows, to the bit (the same values, the diagonal
+    summed in the same order, each row by ascending column), in one pass and without the triplets.
+
+    offsets, nbrs, grad, pos_s, vol_s: sequences of K arrays, one per source set (its CSR offsets of the n query
+    particles, neighbour indices and pair gradients, its positions and volumes); set k's columns follow set
+    k - 1's. The sets are read where they are (the fluid step's concatenating them cost 0.3 ms a step at the
+    dam break: 1.6 MB copied).
+    Returns (indptr, indices, data, diagonal, where each row's diagonal entry is). The diagonal is minus the sum
+    of the row's unweighted entries, 0 for a row without neighbours (the caller gives those the mean, as
+    matrix_triplets does); the off-diagonal entries carry the row's alpha."""
+    def each(arrays, dtype, ndim):
+        return tuple(np.ascontiguousarray(a, dtype=dtype).reshape((-1,) + (2,) * (ndim - 1)) for a in arrays)
+    return _laplacian_rows(np.ascontiguousarray(pos_a, dtype=np.float64), np.ascontiguousarray(alpha, dtype=np.float64),
+                           each(offsets, np.int64, 1), each(nbrs, np.int64, 1), each(grad, np.float64, 2),
+                           each(pos_s, np.float64, 2), each(vol_s, np.float64, 1), float(h))
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)

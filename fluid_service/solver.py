@@ -367,21 +367,16 @@ class FluidSolver:
 
     def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt):
         """The PPE matrix (CSR, rows by ascending column), its right-hand side and the diagonal of its fluid rows:
-        the fluid rows of Eq. 12 weighted by alpha (Eq. 20-21), then each boundary set's rows. Built row by row from the pair lists, the matrix that
-        ppe.matrix_triplets and csr_from_triplets make of the same pairs (tests/unit/test_ppe.py), without
-        their triplets, scatter and sort."""
+        the fluid rows of Eq. 12 weighted by alpha (Eq. 20-21), then each boundary set's rows. Built row by row
+        from the pair lists, the matrix that ppe.matrix_triplets and csr_from_triplets make of the same pairs
+        (tests/unit/test_ppe.py), without their triplets, scatter and sort."""
         m = self.model
         nf = len(xs)
         B = self.boundaries
         n = nf + sum(len(b) for b in B)
-        sizes = [len(x_b) for x_b, *_ in S]
-        pairs = [len(nbrs) for _, _, _, nbrs, _ in S]
         indptr, indices, data, diag, at = laplacian_rows(
-            xs, alpha, np.stack([offsets for _, _, offsets, _, _ in S]),
-            np.concatenate([[0], np.cumsum(pairs)[:-1]]).astype(np.int64),
-            np.concatenate([nbrs for _, _, _, nbrs, _ in S]), np.concatenate([g for *_, g in S]),
-            np.concatenate([x_b for x_b, *_ in S]), np.concatenate([vol_b for _, vol_b, *_ in S]),
-            np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64), m.h)
+            xs, alpha, [offsets for _, _, offsets, _, _ in S], [nbrs for _, _, _, nbrs, _ in S], [g for *_, g in S],
+            [x_b for x_b, *_ in S], [vol_b for _, vol_b, *_ in S], m.h)
         empty = diag <= 0.0
         if empty.any():   # a particle without neighbours: the mean diagonal, its B = 0 makes its pressure 0
             diag[empty] = diag[~empty].mean() if (~empty).any() else 1.0

@@ -401,10 +401,8 @@ def test_the_fluid_rows_built_from_the_pair_lists_are_the_triplets_csr_to_the_bi
     rows, cols, vals, n = matrix_triplets(blocks, sets, vols, h, np.concatenate([alpha, np.ones(len(wall))]))
     keep = len(rows) - n + len(fluid)
     reference = csr_from_triplets(rows[:keep], cols[:keep], vals[:keep], (len(fluid), n))
-    indptr, indices, data, diag, at = laplacian_rows(
-        fluid, alpha, np.stack([l[0] for l in lists]), np.array([0, len(lists[0][1])]),
-        np.concatenate([l[1] for l in lists]), np.concatenate(grads), np.concatenate(sets), np.concatenate(vols),
-        np.array([0, len(fluid)]), h)
+    indptr, indices, data, diag, at = laplacian_rows(fluid, alpha, [l[0] for l in lists], [l[1] for l in lists],
+                                                     grads, sets, vols, h)
     empty = diag <= 0.0
     assert empty.sum() == 1 and empty[-1]
     diag[empty] = diag[~empty].mean()
