@@ -303,7 +303,8 @@ def unanchored_rows(A):
     group (pure Neumann) and no Dirichlet or partially weighted row, so the pressure there is fixed only up to
     a constant. Also returns the group label of every row (the groups of the matrix's graph, its edges taken
     both ways), in one compiled pass over the CSR arrays."""
-    A = sp.csr_matrix(A)
+    if not isinstance(A, sp.csr_matrix):
+        A = sp.csr_matrix(A)
     return _unanchored(A.indptr, A.indices, A.data)
 
 
@@ -345,14 +346,30 @@ def _unanchored(indptr, indices, data):
     return free, label
 
 
+@nb.njit(cache=True, nogil=True)
+def _first_without_positive_diagonal(indptr, indices, data):
+    """The first row whose diagonal (its entries in the diagonal's column summed, as scipy's diagonal() does) is
+    not positive, or -1: one pass, where scipy's diagonal() and the comparison took 0.12 ms a fluid step."""
+    for i in range(indptr.shape[0] - 1):
+        d = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            if indices[k] == i:
+                d += data[k]
+        if not d > 0.0:
+            return i
+    return -1
+
+
 def check_anchored(A, search_groups: bool = True):
     """Raise PPEError when the system is singular in the way a PPE can be (see `unanchored_rows`); with
     search_groups=False only the diagonal is checked (the caller anchored every group itself)."""
-    A = sp.csr_matrix(A)
-    d = A.diagonal()
-    if not (d > 0.0).all():
+    if not isinstance(A, sp.csr_matrix):
+        A = sp.csr_matrix(A)
+    if A.shape[0] != A.shape[1] or _first_without_positive_diagonal(A.indptr, A.indices, A.data) >= 0:
+        d = A.diagonal()
         bad = np.nonzero(~(d > 0.0))[0]
-        raise PPEError(f"PPE matrix has {len(bad)} rows with a non-positive diagonal (first: row {bad[0]})")
+        if len(bad):
+            raise PPEError(f"PPE matrix has {len(bad)} rows with a non-positive diagonal (first: row {bad[0]})")
     if not search_groups:
         return
     free, label = unanchored_rows(A)
