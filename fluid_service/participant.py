@@ -1,4 +1,6 @@
 """The fluid as a coupling participant: translates the coupler's calls into solver calls."""
+import copy
+
 import numpy as np
 
 from sphfsi.core.case import CaseError
@@ -79,6 +81,7 @@ class FluidParticipant:
                 raise CaseError(f"{self.source}: solid.blocks: the structure lies outside the fluid domain "
                                 f"{lo.tolist()}..{hi.tolist()}, so there is no fluid-structure interface")
         self.probes = FluidProbes(self.case)
+        self._load_kernels()
         s = self.solver
         dt, limit, limits = s.time_step_limits()
         return {"kind": self.kind, "particles": len(s.x),
@@ -89,6 +92,19 @@ class FluidParticipant:
                 "turbulence": type(s.turbulence).__name__ if s.turbulence else None,
                 "h": s.model.h, "domain": [lo.tolist(), hi.tolist(), leaving], "speed_scale": s.model.speed_scale,
                 "models": self.models(), "warnings": resolution_warnings(self.case)}
+
+    def _load_kernels(self) -> None:
+        """One step of a copy of the solver, thrown away, and its probes read: numba loads the step's compiled
+        kernels from its cache at their first call (0.7 s at the dam break, a twentieth of its run on one
+        thread), here at start-up instead of inside the run's first advance. The solver itself is untouched (the
+        copy has its own pressure solver), so the run computes what it computed without this. A step that fails
+        here is left to fail in the run, where it is reported with the run's time and state."""
+        scratch = copy.deepcopy(self.solver)
+        try:
+            scratch.step(scratch.time_step())
+            self.probes.sample(scratch)
+        except Exception:   # noqa: BLE001 - the real first step meets it again and says so
+            pass
 
     def models(self) -> dict:
         """The parts this fluid was built with (those the scene does not declare do not exist)."""
