@@ -20,6 +20,11 @@ from .participants import check_choice, participants_for, scene_kinds
 from .progress import Progress
 
 
+# what the run loop reads of each participant at every instant it reaches (the probe row, the step log): a service
+# told so beforehand sends it with the advance that reaches the instant (RemoteParticipant.expect_after_advance)
+READ_AT_INSTANTS = ("probe_values", "step_records")
+
+
 def _restore(resume: dict, participants, scheme, out_dir) -> dict:
     """The participants and the coupler put back to the checkpoint `resume`; returns its run-loop part."""
     t = float(resume["time"])
@@ -269,7 +274,11 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
             while t < end * (1.0 - 1e-12):
                 # instants up to the next frame or checkpoint in one call: a scheme without coupling asks a
                 # service for many probe rows in one round trip (a coupled one goes instant by instant anyway)
-                scheme.advance_sampled(clock.plan(checkpoints.due, scheme.instants_per_call), reached)
+                plan = clock.plan(checkpoints.due, scheme.instants_per_call)
+                for p in participants:   # a service sends what this loop reads at the instant with the advance
+                    if hasattr(p, "expect_after_advance"):
+                        p.expect_after_advance(plan[-1], READ_AT_INSTANTS)
+                scheme.advance_sampled(plan, reached)
                 log_steps()
                 if t < end * (1.0 - 1e-12) and checkpoints.due(t):
                     checkpoint(t)

@@ -15,7 +15,8 @@ batch the interface answers the coupler asks next (interface kinematics or loads
 has asked for once, so a fluid without a structure is never asked for loads), which are then answered locally
 until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7; an implicit
 iteration 2 instead of 10, since advance_through() sends the solid's two advances of an evaluation, each with the
-interface kinematics after it, in one batch. An error in a held-back call (a setter's bad argument) is reported
+interface kinematics after it, in one batch. What the run loop reads at each instant it reaches (the probe row,
+the step log) comes with the advance that reaches it, once the loop has said so (expect_after_advance). An error in a held-back call (a setter's bad argument) is reported
 by the request it went with.
 
 The constructor does the handshake: it checks the protocol version and the service's kind and learns the
@@ -298,6 +299,7 @@ class RemoteParticipant:
         self._pending: list[list] = []    # held-back setter calls [op, args]
         self._answers: dict[str, list] = {}   # op -> [answer, service seconds not yet accounted]
         self._fetched: list[str] = []         # answers the coupler has asked for (and got) after an advance
+        self._expected = None                 # (time, ops): read once after the advance that reaches time
         self._channel = Channel(endpoint, self.who, context, secure=secure)
         try:
             info = self._call("handshake", timeout=timeout)
@@ -369,6 +371,10 @@ class RemoteParticipant:
     def _call(self, op: str, *args, timeout="default"):
         if op in self._answers:   # brought by the last advance's reply, still valid
             entry = self._answers[op]
+            if self._expected is not None and op in self._expected[1]:   # an expected answer is read once
+                del self._answers[op]
+                rest = tuple(q for q in self._expected[1] if q != op)
+                self._expected = (self._expected[0], rest) if rest else None
             value, busy = entry
             entry[1] = 0.0        # the service's time on it counts once
             self._channel.stats.add(op, busy, busy, requests=0)
@@ -394,7 +400,7 @@ class RemoteParticipant:
         Each call is accounted under its own operation; the transport's share goes to `op`."""
         items = self._pending + [[op, args]]
         main = len(items) - 1
-        fetched = self._fetched if op == "advance" else []
+        fetched = self._fetched + self._expected_at(args[0]) if op == "advance" else []
         items += [[q, []] for q in fetched]
         self._pending = []
         results, error = self._send_batch(items, main, timeout, kept=len(fetched))
@@ -462,7 +468,7 @@ class RemoteParticipant:
             return []
         self._answers.clear()
         first = len(self._pending)   # held-back setters go first
-        fetched = [q for q in self._fetched if q != "interface_kinematics"]
+        fetched = [q for q in self._fetched if q != "interface_kinematics"] + self._expected_at(times[-1])
         if first + 2 * len(times) + len(fetched) > wire.MAX_BATCH_ITEMS:
             raise ValueError(f"advance_through: {len(times)} instants do not fit one batch")
         items = self._pending + [item for t in times for item in (["advance", [t]], ["interface_kinematics", []])]
@@ -479,6 +485,24 @@ class RemoteParticipant:
         if "interface_kinematics" not in self._fetched:
             self._fetched.append("interface_kinematics")
         return done
+
+    def expect_after_advance(self, t: float, ops) -> None:
+        """The coupler will read `ops` (of those the participant offers: probe_values, step_records) once the
+        participant has reached time `t`: they come back in the reply of the advance that reaches it, instead of
+        a round trip each (the run loop's probe row and step log at every instant, about a fifth of a coupled
+        run's requests). What the participant is asked, and in which order, does not change: each answer is what
+        the call made right after that advance gives, and is given once (step_records drains what it answers); a
+        state change before the read discards it, and the next advance to `t` brings it again (an implicit
+        window's iterations)."""
+        ops = tuple(op for op in ops if op in self.capabilities and OPERATIONS[op].answer != "nothing"
+                    and not OPERATIONS[op].changes_state)
+        self._expected = (float(t), ops) if self.batching and ops else None
+
+    def _expected_at(self, t) -> list:
+        """The expected answers an advance to `t` brings back (expect_after_advance), [] before their time."""
+        if self._expected is None or not float(t) >= self._expected[0] * (1.0 - 1e-12) - 1e-15:
+            return []
+        return [q for q in self._expected[1] if q not in self._fetched]
 
     # ------------------------------------------------------------------------------- participant operations
     # (the others are made from the contract below the class)

@@ -63,6 +63,33 @@ def test_setters_and_interface_answers_travel_with_the_advances(zmq_info, kind):
     assert riding > 10 and cost["requests"] <= cost["calls"] - riding
 
 
+# what the run loop reads at every instant it reaches: told beforehand, a service sends it with that advance
+READS = {"solid": ["probe_values"], "fluid": ["probe_values", "step_records"]}
+
+
+@KINDS
+def test_probe_rows_and_step_records_travel_with_the_advances(zmq_info, kind):
+    cost = zmq_info["transport_costs"][kind]
+    by = cost["by_operation"]
+    riding = sum(by[op]["calls"] for op in SETTERS[kind] + ANSWERS[kind]) - len(ANSWERS[kind])
+    reads = sum(by[op]["calls"] for op in READS[kind])
+    assert reads >= 4
+    # only the reads before the first advance (the probe row at t = 0) cost round trips of their own
+    assert cost["requests"] <= cost["calls"] - riding - (reads - len(READS[kind]))
+
+
+def test_step_logs_over_zeromq_are_the_in_process_ones(zmq_run, inprocess_run):
+    # each step logged once and as in process (a step log's records are answered once: they drain the log);
+    # the PPE's own timing is the one column that differs from run to run
+    import csv
+    for name in ("steps_fluid.csv", "steps_coupling.csv"):
+        rows = [list(csv.DictReader(open(run.out / name))) for run in (zmq_run, inprocess_run)]
+        assert len(rows[0]) == len(rows[1]) >= 4, name
+        for a, b in zip(*rows):
+            assert {k: v for k, v in a.items() if k != "ppe_seconds"} == \
+                {k: v for k, v in b.items() if k != "ppe_seconds"}, name
+
+
 @KINDS
 def test_service_busy_time_is_within_the_round_trips(zmq_info, kind):
     cost = zmq_info["transport_costs"][kind]

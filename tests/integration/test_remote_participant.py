@@ -75,6 +75,22 @@ def calls(solid_service, plate):
         got["kinematics after advance_through"] = local.interface_kinematics(), remote.interface_kinematics()
         got["requests after the kinematics"] = remote.transport_stats()["requests"] - before
 
+        # answers the coupler says it will read once the solid reaches an instant come with the advance that
+        # reaches it, once; an advance short of it brings none
+        remote.expect_after_advance(0.0095, ("probe_values", "set_interface_loads", "no_such_operation"))
+        before = remote.transport_stats()["requests"]
+        local.advance(0.0092)
+        remote.advance(0.0092)
+        got["expected, before the instant"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
+        got["expected, requests before the instant"] = remote.transport_stats()["requests"] - before
+        before = remote.transport_stats()["requests"]
+        local.advance(0.0095)
+        remote.advance(0.0095)
+        got["expected, at the instant"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
+        got["expected, requests at the instant"] = remote.transport_stats()["requests"] - before
+        got["expected, read again"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
+        got["expected, requests read again"] = remote.transport_stats()["requests"] - before
+
         # ValueError in the participant -> bad input; the held-back setter is reported by the request it went with
         remote.set_interface_loads(np.ones((n + 3, 2)))
         try:
@@ -84,6 +100,7 @@ def calls(solid_service, plate):
             got["bad loads"] = e
         got["setter calls"] = remote.transport_stats()["by_operation"]["set_interface_loads"]["calls"]
         got["advance after the error"] = remote.advance(0.01)
+
     return got
 
 
@@ -162,6 +179,15 @@ def test_value_error_in_the_participant_is_bad_input_reported_with_the_held_back
 
 def test_remote_still_serves_after_the_participants_error(calls):
     assert calls["advance after the error"]["solid_steps"] > 0
+
+
+def test_expected_answers_come_with_the_advance_reaching_their_instant(calls):
+    assert calls["expected, requests before the instant"] == 2       # its advance and its probe read
+    _assert_same(*calls["expected, before the instant"])
+    assert calls["expected, requests at the instant"] == 1           # the advance alone
+    _assert_same(*calls["expected, at the instant"])
+    assert calls["expected, requests read again"] == 2               # given once: read again, asked again
+    _assert_same(*calls["expected, read again"])
 
 
 def test_service_refuses_a_handshake_of_another_protocol_version(solid_service):
