@@ -54,12 +54,17 @@ SETTERS = {"solid": ["set_interface_loads"], "fluid": ["set_interface_kinematics
 ANSWERS = {"solid": ["interface_kinematics"], "fluid": ["interface_loads", "time_step"]}
 
 
+def _riding(cost, kind) -> int:
+    """The setters' and interface answers' calls that cost no round trip of their own: all but each answer's
+    first ask, before any advance."""
+    by = cost["by_operation"]
+    return sum(by[op]["calls"] for op in SETTERS[kind] + ANSWERS[kind]) - len(ANSWERS[kind])
+
+
 @KINDS
 def test_setters_and_interface_answers_travel_with_the_advances(zmq_info, kind):
     cost = zmq_info["transport_costs"][kind]
-    by = cost["by_operation"]
-    # none of them costs a round trip of its own, but each answer's first ask, before any advance
-    riding = sum(by[op]["calls"] for op in SETTERS[kind] + ANSWERS[kind]) - len(ANSWERS[kind])
+    riding = _riding(cost, kind)
     assert riding > 10 and cost["requests"] <= cost["calls"] - riding
 
 
@@ -70,12 +75,10 @@ READS = {"solid": ["probe_values"], "fluid": ["probe_values", "step_records"]}
 @KINDS
 def test_probe_rows_and_step_records_travel_with_the_advances(zmq_info, kind):
     cost = zmq_info["transport_costs"][kind]
-    by = cost["by_operation"]
-    riding = sum(by[op]["calls"] for op in SETTERS[kind] + ANSWERS[kind]) - len(ANSWERS[kind])
-    reads = sum(by[op]["calls"] for op in READS[kind])
+    reads = sum(cost["by_operation"][op]["calls"] for op in READS[kind])
     assert reads >= 4
     # only the reads before the first advance (the probe row at t = 0) cost round trips of their own
-    assert cost["requests"] <= cost["calls"] - riding - (reads - len(READS[kind]))
+    assert cost["requests"] <= cost["calls"] - _riding(cost, kind) - (reads - len(READS[kind]))
 
 
 def test_step_logs_over_zeromq_are_the_in_process_ones(zmq_run, inprocess_run):
