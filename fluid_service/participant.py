@@ -1,5 +1,6 @@
 """The fluid as a coupling participant: translates the coupler's calls into solver calls."""
 import copy
+import gc
 
 import numpy as np
 
@@ -57,6 +58,10 @@ STATE_FORMAT = "sphfsi-fluid-state-1"
 PER_PARTICLE = ("x", "v", "vol", "p", "cls", "_acc_prev")
 
 
+# fluid particles of the solver's copy that loads the compiled kernels at start-up (FluidParticipant._load_kernels)
+WARM_UP_PARTICLES = 4000
+
+
 class FluidParticipant:
     kind = "fluid"
 
@@ -97,14 +102,22 @@ class FluidParticipant:
         """One step of a copy of the solver, thrown away, and its probes read: numba loads the step's compiled
         kernels from its cache at their first call (0.7 s at the dam break, a twentieth of its run on one
         thread), here at start-up instead of inside the run's first advance. The solver itself is untouched (the
-        copy has its own pressure solver), so the run computes what it computed without this. A step that fails
-        here is left to fail in the run, where it is reported with the run's time and state."""
+        copy has its own pressure solver), so the run computes what it computed without this. A larger fluid is
+        cut to its first WARM_UP_PARTICLES for the copy: the same kernels (a PPE of more rows than the compiled
+        solve's threads start at, several multigrid levels), a step that costs little, and no second solver's
+        step in memory beside the first (the dam break at 214 000 particles peaked at twice its RSS with a whole
+        copy). A step that fails here is left to fail in the run, where it is reported with the run's time and
+        state."""
         scratch = copy.deepcopy(self.solver)
+        if len(scratch.x) > WARM_UP_PARTICLES:
+            scratch.remove(np.arange(len(scratch.x)) >= WARM_UP_PARTICLES)
         try:
             scratch.step(scratch.time_step())
             self.probes.sample(scratch)
         except Exception:   # noqa: BLE001 - the real first step meets it again and says so
             pass
+        del scratch
+        gc.collect()   # the copy's pressure solver holds reference cycles (pyamg's levels): free it now
 
     def models(self) -> dict:
         """The parts this fluid was built with (those the scene does not declare do not exist)."""
