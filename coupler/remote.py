@@ -16,8 +16,8 @@ has asked for once, so a fluid without a structure is never asked for loads), wh
 until the next state-changing call. An explicit coupling window costs 2 round trips instead of 7; an implicit
 iteration 2 instead of 10, since advance_through() sends the solid's two advances of an evaluation, each with the
 interface kinematics after it, in one batch. What the run loop reads at each instant it reaches (the probe row,
-the step log) comes with the advance that reaches it, once the loop has said so (expect_after_advance). An error in a held-back call (a setter's bad argument) is reported
-by the request it went with.
+the step log) comes with the advance that reaches it, once the loop has said so (expect_after_advance). An error
+in a held-back call (a setter's bad argument) is reported by the request it went with.
 
 The constructor does the handshake: it checks the protocol version and the service's kind and learns the
 service's capabilities; operations the participant behind the service lacks are hidden (hasattr(p, "status")

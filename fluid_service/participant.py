@@ -8,6 +8,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
 from sphfsi.core.kernel import SUPPORT, w
+from sphfsi.core.reductions import largest_norm
 from sphfsi.core.threads import thread_governor
 
 from .free_surface import FREE_SURFACE, SPLASH
@@ -249,7 +250,7 @@ class FluidParticipant:
 
     def probe_values(self) -> list[float]:
         s = self.solver
-        vmax = float(np.sqrt((s.v ** 2).sum(axis=1)).max()) if len(s.v) else 0.0
+        vmax = largest_norm(s.v)
         monitors = [vmax, int((s.cls == SPLASH).sum()), int((s.cls == FREE_SURFACE).sum()), len(s.x),
                     float(s.last.get("dt", 0.0))]
         return self.probes.sample(s) + monitors

@@ -234,11 +234,11 @@ def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
     Returns (indptr, indices, data, diagonal, where each row's diagonal entry is). The diagonal is minus the sum
     of the row's unweighted entries, 0 for a row without neighbours (the caller gives those the mean, as
     matrix_triplets does); the off-diagonal entries carry the row's alpha."""
-    def each(arrays, dtype, ndim):
-        return tuple(np.ascontiguousarray(a, dtype=dtype).reshape((-1,) + (2,) * (ndim - 1)) for a in arrays)
+    def each(arrays, dtype):   # one array type per tuple, so that the compiled loop may index it by set
+        return tuple(np.ascontiguousarray(a, dtype=dtype) for a in arrays)
     return _laplacian_rows(np.ascontiguousarray(pos_a, dtype=np.float64), np.ascontiguousarray(alpha, dtype=np.float64),
-                           each(offsets, np.int64, 1), each(nbrs, np.int64, 1), each(grad, np.float64, 2),
-                           each(pos_s, np.float64, 2), each(vol_s, np.float64, 1), float(h))
+                           each(offsets, np.int64), each(nbrs, np.int64), each(grad, np.float64),
+                           each(pos_s, np.float64), each(vol_s, np.float64), float(h))
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)

@@ -171,18 +171,17 @@ class FluidSolver:
             return
         if not largest_norm(self.v) > m.speed_limit * scale:
             return
-        speed = np.sqrt((self.v ** 2).sum(axis=1))
+        speed = np.sqrt((self.v ** 2).sum(axis=1))   # which particle, for the message
         j = int(np.argmax(speed))
-        if speed[j] > m.speed_limit * scale:
-            # below the default CFL a smaller step is no remedy: the projection's noise comes per step (the dam
-            # break at 40 across stopped at CFL 0.05 and 0.1, not at 0.25; docs/tradeoff.md, the time step)
-            step = ("fluid.time_step.cfl nearer 0.25 (smaller steps add the projection's per-step noise)"
-                    if m.cfl < 0.25 else "a smaller fluid.time_step.cfl")
-            raise FluidInstability(f"fluid speed {speed[j]:.4g} m/s at particle {j} (x = {self.x[j, 0]:.6g}, "
-                                   f"y = {self.x[j, 1]:.6g} m) in step {self.steps}, t = {self.t:.6g} s: more than "
-                                   f"{m.speed_limit:g} times the scene's speed scale {scale:.3g} m/s, the flow is "
-                                   f"blowing up ({step}, particle shifting, or, if such speeds are real, a larger "
-                                   "fluid.speed_limit)")
+        # below the default CFL a smaller step is no remedy: the projection's noise comes per step (the dam
+        # break at 40 across stopped at CFL 0.05 and 0.1, not at 0.25; docs/tradeoff.md, the time step)
+        step = ("fluid.time_step.cfl nearer 0.25 (smaller steps add the projection's per-step noise)"
+                if m.cfl < 0.25 else "a smaller fluid.time_step.cfl")
+        raise FluidInstability(f"fluid speed {speed[j]:.4g} m/s at particle {j} (x = {self.x[j, 0]:.6g}, "
+                               f"y = {self.x[j, 1]:.6g} m) in step {self.steps}, t = {self.t:.6g} s: more than "
+                               f"{m.speed_limit:g} times the scene's speed scale {scale:.3g} m/s, the flow is "
+                               f"blowing up ({step}, particle shifting, or, if such speeds are real, a larger "
+                               "fluid.speed_limit)")
 
     def _check_boundaries(self):
         """Moving boundary particles (a structure, a paddle) far outside the domain box, by more than its own size:

@@ -1,6 +1,7 @@
 """The coupled gate launched as a user launches it (`sphfsi run`, services over ZeroMQ): the gate opens the right
 way, no service process is left, the transport costs are recorded, and the in-process transport gives the same
 numbers. The ZeroMQ run is made once per session (tests/conftest.py; its file formats: test_run_output.py)."""
+import csv
 import json
 
 import numpy as np
@@ -84,7 +85,6 @@ def test_probe_rows_and_step_records_travel_with_the_advances(zmq_info, kind):
 def test_step_logs_over_zeromq_are_the_in_process_ones(zmq_run, inprocess_run):
     # each step logged once and as in process (a step log's records are answered once: they drain the log);
     # the PPE's own timing is the one column that differs from run to run
-    import csv
     for name in ("steps_fluid.csv", "steps_coupling.csv"):
         rows = [list(csv.DictReader(open(run.out / name))) for run in (zmq_run, inprocess_run)]
         assert len(rows[0]) == len(rows[1]) >= 4, name
