@@ -272,8 +272,10 @@ class Implicit(_Coupled):
     name = "implicit"
 
     def __init__(self, solid, fluid, acceleration, tolerance: float, max_iterations: int,
-                 on_not_converged: str = "warn", scaling: str = "none", predictor: str = "velocity"):
+                 on_not_converged: str = "warn", scaling: str = "none", predictor: str = "velocity",
+                 interface: str = "dirichlet"):
         super().__init__(solid, fluid)
+        self.interface = interface    # the fluid's condition at the structure (a fluid setting: named in messages)
         self.acceleration = acceleration
         self.tolerance = tolerance
         self.max_iterations = max_iterations
@@ -333,19 +335,23 @@ class Implicit(_Coupled):
             residuals.append(displacement_residual(z[:n], z_t[:n], x_ref))
             return residuals[-1]
 
+        def dry():
+            # no load crossed the interface: the solid moved on its own, and the fluid, which exerted none on the
+            # guessed interface, saw no structure; a second evaluation would give the same answer
+            return not np.any(loads)
+
         try:
             result = iterate_window(evaluate, np.concatenate([x.ravel(), scale * u.ravel()]), self.acceleration,
-                                    residual,
-                                    self.tolerance, self.max_iterations, retry)
+                                    residual, self.tolerance, self.max_iterations, retry, independent=dry)
         except ParticipantFailure as e:
             if len(residuals) >= 2 and residuals[-1] > residuals[0]:   # the iteration was diverging: the cause
                 raise CouplingFailure(f"implicit coupling was diverging in window {self.windows + 1} "
                                       f"(t = {self.t:.6g} s): {self._residuals(residuals)}; "
-                                      f"{implicit_remedy(self.acceleration)}; then {e}", e.time) from e
+                                      f"{implicit_remedy(self.acceleration, self.interface)}; then {e}", e.time) from e
             if self.not_converged:   # windows accepted above the tolerance may have led here: say so
                 raise CouplingFailure(f"{e} (after {self.not_converged} coupling window(s) that did not converge, "
                                       f"the last at t = {self._last_unconverged:.6g} s: "
-                                      f"{implicit_remedy(self.acceleration)})", e.time) from e
+                                      f"{implicit_remedy(self.acceleration, self.interface)})", e.time) from e
             raise
         self.iterations += result.iterations
         if not result.converged:
@@ -381,7 +387,7 @@ class Implicit(_Coupled):
                                           if hasattr(a, k)}}
         return {"scheme": self.name, "acceleration": acceleration, "tolerance": self.tolerance,
                 "max_iterations": self.max_iterations, "on_not_converged": self.on_not_converged,
-                "scaling": self.scaling, "predictor": self.predictor}
+                "scaling": self.scaling, "predictor": self.predictor, "interface": self.interface}
 
     def _residuals(self, residuals: list[float]) -> str:
         return (f"the interface residual went {residuals[0]:.3g} -> {residuals[-1]:.3g} over {len(residuals)} "
@@ -393,7 +399,7 @@ class Implicit(_Coupled):
         where = f"window {self.windows + 1} (t = {self.t:.6g} s)"
         if diverging(residuals):
             raise CouplingFailure(f"implicit coupling diverges in {where}: {self._residuals(residuals)}; "
-                                  f"{implicit_remedy(self.acceleration)}", self.t)
+                                  f"{implicit_remedy(self.acceleration, self.interface)}", self.t)
         self.not_converged += 1
         self._last_unconverged = self.t
         message = (f"coupling {where} did not converge: residual {residuals[-1]:.3g} after {len(residuals)} "
@@ -430,4 +436,5 @@ def make_scheme(case, participants):
     a = c.acceleration
     params = {"reuse_windows": a.reuse_windows} if a.kind == "iqn_ils" else {}
     return Implicit(solid, fluid, make_acceleration(a.kind, omega=a.omega, **params), c.tolerance,
-                    c.max_iterations, c.on_not_converged, scaling=a.scaling, predictor=c.predictor)
+                    c.max_iterations, c.on_not_converged, scaling=a.scaling, predictor=c.predictor,
+                    interface=c.interface)

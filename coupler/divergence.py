@@ -70,8 +70,12 @@ def explicit_remedy(interface: str) -> str:
             'coupling.scheme = "implicit"')
 
 
-def implicit_remedy(acceleration) -> str:
-    """What to change when the implicit iteration diverges or does not converge, for the acceleration in use."""
+def implicit_remedy(acceleration, interface: str = "dirichlet") -> str:
+    """What to change when the implicit iteration diverges or does not converge, for the acceleration and the
+    fluid's interface condition in use (the Robin interface iterates plainly, with no other acceleration)."""
+    if interface == "robin":
+        return ('shorten the coupling window (fluid.time_step.dt_max), raise coupling.max_iterations, or use '
+                'coupling.interface = "dirichlet" (accelerated by IQN-ILS)')
     if acceleration.name == "constant":
         return (f"lower coupling.acceleration.omega (now {acceleration.omega:g}) or use coupling.acceleration.kind = "
                 "\"aitken\" or \"iqn_ils\"")

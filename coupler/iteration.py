@@ -37,18 +37,22 @@ class WindowResult:
 
 def iterate_window(evaluate: Callable[[np.ndarray], np.ndarray], guess: np.ndarray, acceleration: Acceleration,
                    residual: Callable[[np.ndarray, np.ndarray], float], tolerance: float, max_iterations: int,
-                   retry: Callable[[], None] = lambda: None) -> WindowResult:
+                   retry: Callable[[], None] = lambda: None,
+                   independent: Callable[[], bool] = lambda: False) -> WindowResult:
     """Evaluate H from `guess` until residual(x, H(x)) <= tolerance or max_iterations evaluations; between two
     evaluations the acceleration proposes the next x and `retry()` puts the participants back at the window's
     start. The accelerated vector may hold more than the residual measures (the coupling iterates on positions
-    and velocities, converged on positions)."""
+    and velocities, converged on positions). `independent()`, asked after an evaluation: True when its answer
+    could not have been other for any x (nothing crossed the interface), so that no further evaluation can
+    change it: the window has converged whatever the residual."""
     acceleration.start_window()
     x = guess
     for k in range(1, max_iterations + 1):
         answer = evaluate(x)
         r = residual(x, answer)
-        if r <= tolerance or k == max_iterations:
-            return WindowResult(answer, k, r <= tolerance, r)
+        converged = r <= tolerance or independent()
+        if converged or k == max_iterations:
+            return WindowResult(answer, k, converged, r)
         x = acceleration.update(x, answer)
         retry()
     raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")

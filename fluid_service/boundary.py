@@ -56,6 +56,9 @@ class BoundarySet:
     # a structure's own mass per particle [kg/m] when the fluid's wall rows take its inertia in (robin_entries),
     # else None
     inertia: np.ndarray = field(default=None)
+    # True: the set's velocity v is the one it has at the end of the coming step (the implicit scheme gives the
+    # structure's end-of-window kinematics), not the one it starts the step with
+    velocity_at_step_end: bool = False
     p: np.ndarray = field(default=None)
     force: np.ndarray = field(default=None)
 
@@ -76,7 +79,7 @@ class BoundarySet:
         return len(self.x)
 
     # the set's configuration; every other field is state (positions, velocities, pressures, forces, ...)
-    CONFIGURATION = ("name", "moving", "fluid_side_normals", "inertia")
+    CONFIGURATION = ("name", "moving", "fluid_side_normals", "inertia", "velocity_at_step_end")
 
     def state(self) -> dict:
         """Copies of the fields that change as the fluid steps."""

@@ -76,6 +76,10 @@ class FluidParticipant:
         # implicit coupling gives the structure's end-of-step kinematics: the fluid must not move it itself
         implicit = case.coupled and case.coupling_settings.scheme == "implicit"
         self._hold = {STRUCTURE} if implicit else set()
+        # implicit scheme with the Robin interface: the structure force of the fluid's last evaluation (kept across
+        # restore(): the next evaluation of the window is driven by kinematics that answer that force)
+        self._robin_reference = implicit and case.coupling_settings.interface == "robin"
+        self._last_force = None
 
     def initialise(self) -> dict:
         self.solver = build_solver(self.case, self.source)
@@ -168,6 +172,10 @@ class FluidParticipant:
 
     def advance(self, t: float) -> dict:
         check_forward(t, self.solver.t, "fluid")
+        if self._robin_reference and self._last_force is not None:
+            # the Robin rows take the change of the structure's force from the one its given kinematics answer:
+            # the force of the last evaluation (the window's start after a restore has the accepted one before)
+            self._structure().force = self._last_force
         try:
             with thread_governor().computing():
                 steps = self.solver.advance_to(t, hold=self._hold)
@@ -175,6 +183,8 @@ class FluidParticipant:
             raise ParticipantFailure(f"fluid: {e}", self.solver.t) from e
         except ValueError as e:   # raised deep in a step whose particles have exploded (e.g. the neighbour search)
             raise ParticipantFailure(f"fluid: the step at t = {self.solver.t:.6g} s failed: {e}", self.solver.t) from e
+        if self._robin_reference:
+            self._last_force = self._structure().force.copy()
         return {"fluid_steps": steps}
 
     def status(self) -> str:
@@ -240,6 +250,7 @@ class FluidParticipant:
             raise ValueError(f"set_state: fluid state: {e}") from None
         self.solver.restore_state(solver)
         self._kinematics_time, self._kinematics_v = t, v
+        self._last_force = None   # the state's own structure force is the one its kinematics answer
         return self.solver.t
 
     # whole-fluid monitors, always written: they are what the stability and surface claims are judged by

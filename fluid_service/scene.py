@@ -73,10 +73,12 @@ def build_structure(case: Case, source: str, fluid_x=None):
         raise CaseError(f"{source}: {e}") from None
     # normals: the direction to the fluid neighbours, found every step (fluid_side_normals)
     # with a Robin interface the fluid takes in the structure particles' own mass (the solid's density times
-    # their volume)
-    robin = case.coupling_settings.interface == "robin"
+    # their volume); the implicit scheme gives the structure's velocity at the end of each window
+    c = case.coupling_settings
+    robin = c.interface == "robin"
     return BoundarySet(STRUCTURE, X, np.zeros_like(X), vol, np.zeros_like(X), moving=True,
-                       fluid_side_normals=True, inertia=case.solid.material.density * vol if robin else None)
+                       fluid_side_normals=True, inertia=case.solid.material.density * vol if robin else None,
+                       velocity_at_step_end=c.scheme == "implicit")
 
 
 def _without_solid(wall: BoundarySet, case: Case) -> BoundarySet:

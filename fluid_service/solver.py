@@ -398,8 +398,14 @@ class FluidSolver:
                 values, own = -scale * om, np.full(len(b), scale)
             else:
                 # the structure's end-of-step velocity without this step's change of its pressure force: its
-                # velocity now, carried on with its last acceleration less the part the last force gave it
-                u_end = b.v + dt * (b.a - b.force / b.inertia[:, None])
+                # velocity now, carried on with its last acceleration less the part the last force gave it; or
+                # (implicit scheme) its given end-of-step velocity less what the force it answers (b.force, set
+                # by the participant) gave it, so that where this step's force equals that one the wall moves
+                # exactly as given and the pressure is the one of the given velocity (the same fixed point)
+                if b.velocity_at_step_end:
+                    u_end = b.v - dt * b.force / b.inertia[:, None]
+                else:
+                    u_end = b.v + dt * (b.a - b.force / b.inertia[:, None])
                 d, terms = robin_entries(b.x, b.vol, b.normal, b.inertia, xs, self.vol, om, offsets, nbrs, m.h,
                                          m.density)
                 values, own = scale * (terms - om), scale * (1.0 + d)

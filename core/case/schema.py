@@ -268,16 +268,28 @@ class Coupling(Strict):
     predictor: Literal["velocity", "acceleration"] = "velocity"
     acceleration: CouplingAcceleration = CouplingAcceleration()
     # the fluid's condition at the structure: its velocity as the solid gives it ("dirichlet"), or with the
-    # structure's own inertia taken into the pressure ("robin": the structure ends the fluid's step at its given
-    # velocity plus its pressure force over its mass, a Robin-Neumann interface; explicit scheme only)
+    # structure's own inertia taken into the pressure ("robin", a Robin-Neumann interface: explicit scheme, the
+    # structure ends the fluid's step at its given velocity plus its pressure force over its mass; implicit
+    # scheme, at its given end-of-window velocity plus the change of that force from the one of the last
+    # evaluation, which vanishes as the window converges: the same fixed point as "dirichlet")
     interface: Literal["dirichlet", "robin"] = "dirichlet"
 
     @model_validator(mode="after")
-    def _robin_is_explicit(self):
-        if self.interface == "robin" and self.scheme != "explicit":
-            raise ValueError('interface = "robin" is a condition of the explicit scheme (the implicit scheme '
-                             'iterates the added mass out instead): set scheme = "explicit" or interface = '
-                             '"dirichlet"')
+    def _robin_iterates_plainly(self):
+        # the implicit Robin rows take the force of the last evaluation, which belongs to the solid's last answer:
+        # only a next guess that is that answer keeps the pair together (IQN-ILS's mixed guesses made the coarse
+        # gate diverge in its second window, benchmarks/implicit_coupling.py). Unset, the acceleration is that
+        # plain iteration; set otherwise, it is refused.
+        if self.scheme != "implicit" or self.interface != "robin":
+            return self
+        if "acceleration" not in self.model_fields_set:
+            self.acceleration = CouplingAcceleration(kind="constant", omega=1.0)
+        elif (self.acceleration.kind, self.acceleration.omega) != ("constant", 1.0):
+            raise ValueError(
+                'the implicit scheme with interface = "robin" iterates plainly (each guess the solid\'s last '
+                'answer, whose force the Robin rows take in): set coupling.acceleration.kind = "constant" and '
+                f'omega = 1.0 (got kind = "{self.acceleration.kind}", omega = {self.acceleration.omega:g}), or '
+                'leave [coupling.acceleration] out')
         return self
 
 

@@ -8,7 +8,7 @@ from sphfsi.core.case import CaseError, load_case
 from sphfsi.core.interface import interface_indices, solid_lattice, surface_particles
 from sphfsi.coupler.acceleration import make_acceleration
 from sphfsi.coupler.coupling import ExplicitStaggered, Implicit, make_scheme
-from support.paths import GATE
+from support.paths import BAFFLE, GATE
 
 COARSE = ["numerics.dx=0.0025"]
 
@@ -162,7 +162,8 @@ class _RecordingFluid:
         return {"fluid": 1}
 
     def interface_loads(self):
-        return np.zeros((2, 2))
+        # some load (the prescribed solid ignores it): a window without any would end after one evaluation
+        return np.ones((2, 2))
 
     def time_step(self):
         return 2e-4
@@ -215,3 +216,51 @@ def test_structure_without_interface_is_bad_input():
     solid, fluid = build_participants(case, "gate.toml")
     with pytest.raises(CaseError, match="gate.toml: solid.blocks: the structure lies outside the fluid domain"):
         fluid.initialise()
+
+
+def _repeated_evaluations(interface, count=3):
+    """The coarse gate's fluid evaluated `count` times from one saved state with the same end-of-window
+    kinematics (the structure pushed into the water at 0.05 m/s), as the implicit scheme repeats a window."""
+    case, _ = load_case(GATE, COARSE + ['coupling.scheme="implicit"', f'coupling.interface="{interface}"'])
+    solid, fluid = build_participants(case, str(GATE))
+    solid.initialise()
+    fluid.initialise()
+    x, v = solid.interface_kinematics()
+    dt = fluid.time_step()
+    v = v + np.array([0.05, 0.0])
+    fluid.save()
+    forces = []
+    for _ in range(count):
+        fluid.set_interface_kinematics(x + dt * v, v)
+        fluid.advance(dt)
+        forces.append(fluid.interface_loads().sum(axis=0))
+        fluid.restore()
+    return np.array(forces)
+
+
+def test_implicit_robin_rows_take_the_last_evaluations_force_across_restores():
+    """Given the same kinematics again, the Dirichlet fluid answers the same force to the bit; the Robin fluid
+    takes the force of its last evaluation as the one those kinematics answer (restore() does not take it back),
+    so its answers walk towards the Dirichlet force, the fixed point they share (measured -10.3, -19.6, -28.6 N/m
+    against -296.8: the structure's own mass is small beside the water's)."""
+    dirichlet = _repeated_evaluations("dirichlet")
+    assert (dirichlet == dirichlet[0]).all()
+    robin = _repeated_evaluations("robin")[:, 0]
+    target = dirichlet[0, 0]
+    assert target < 0 and (np.diff(np.abs(robin - target)) < 0).all() and (robin > target).all(), (robin, target)
+
+
+def test_implicit_windows_without_a_load_across_the_interface_take_one_pass():
+    """The coarse baffle before the water reaches it: the fluid exerts no force, so the solid's answer does not
+    depend on the guess and one evaluation is the window's answer, although the relative residual of the
+    baffle's small free motion is above the tolerance (the guess carries it on at its last velocity)."""
+    case, _ = load_case(BAFFLE, ["numerics.dx=0.0073", 'coupling.scheme="implicit"'])
+    solid, fluid = build_participants(case, str(BAFFLE))
+    solid.initialise()
+    fluid.initialise()
+    s = make_scheme(case, [solid, fluid])
+    s.advance(0.004)
+    records = s.records()
+    assert len(records) >= 3 and all(r["iterations"] == 1 and r["converged"] == 1 for r in records)
+    assert all(r["force_x"] == 0.0 and r["force_y"] == 0.0 for r in records)
+    assert max(r["residual"] for r in records) > s.tolerance, records

@@ -245,3 +245,16 @@ def test_window_restarts_the_participants_between_evaluations_only():
     res = iterate_window(lambda x: calls.append("evaluate") or a @ x + b, np.zeros(N), IQNILS(0.5), residual, TOL,
                          MAX_IT, retry=lambda: calls.append("retry"))
     assert calls == ["evaluate", "retry"] * (res.iterations - 1) + ["evaluate"]
+
+
+def test_a_window_whose_answer_cannot_depend_on_the_guess_ends_after_one_evaluation():
+    # H(x) = b whatever x (nothing crosses the interface): the first answer is the fixed point, although the
+    # residual against the guess is large
+    _, b, _ = symmetric_map(-0.9, 0.5)
+    calls = []
+    res = iterate_window(lambda x: calls.append("evaluate") or b.copy(), np.zeros(N), IQNILS(0.5), residual, TOL,
+                         MAX_IT, independent=lambda: True)
+    assert calls == ["evaluate"] and res.iterations == 1 and res.converged and res.residual > TOL
+    assert np.array_equal(res.answer, b)
+    dependent = iterate_window(lambda x: b.copy(), np.zeros(N), IQNILS(0.5), residual, TOL, MAX_IT)
+    assert dependent.iterations > 1 and dependent.converged

@@ -37,3 +37,9 @@ def test_an_implicit_window_cut_short_is_only_unconverged():
 def test_the_remedy_names_the_settings_of_the_acceleration_in_use():
     assert "coupling.acceleration.omega (now 0.5)" in implicit_remedy(make_acceleration("constant", omega=0.5))
     assert "fluid.time_step.dt_max" in implicit_remedy(make_acceleration("iqn_ils", omega=0.5))
+
+
+def test_the_remedy_of_a_robin_interface_does_not_name_another_acceleration():
+    # the implicit Robin interface iterates plainly (schema): no other acceleration or factor can be set with it
+    remedy = implicit_remedy(make_acceleration("constant", omega=1.0), "robin")
+    assert 'coupling.interface = "dirichlet"' in remedy and "omega" not in remedy and "aitken" not in remedy

@@ -55,6 +55,52 @@ def test_the_robin_interface_gives_the_fluid_the_structures_mass():
     assert build_structure(plain, "case").inertia is None
 
 
-def test_a_robin_interface_with_the_implicit_scheme_is_refused():
-    with pytest.raises(CaseError, match=r'coupling.*interface = "robin" is a condition of the explicit scheme'):
-        load_case(GATE, ['coupling.scheme="implicit"', 'coupling.interface="robin"'])
+def test_the_implicit_scheme_with_a_robin_interface_iterates_plainly():
+    case, _ = load_case(GATE, ['coupling.scheme="implicit"', 'coupling.interface="robin"'])
+    a = case.coupling_settings.acceleration
+    assert (a.kind, a.omega) == ("constant", 1.0)
+    for given in (['coupling.acceleration.kind="iqn_ils"'], ['coupling.acceleration.omega=0.5'],
+                  ['coupling.acceleration.kind="constant"', 'coupling.acceleration.omega=0.7']):
+        with pytest.raises(CaseError, match=r'coupling.*interface = "robin" iterates plainly.*kind = "constant" and '
+                                            r'omega = 1.0'):
+            load_case(GATE, ['coupling.scheme="implicit"', 'coupling.interface="robin"', *given])
+
+
+def _gate_fluid(interface):
+    """The coarse gate's fluid in the implicit scheme, its structure given end-of-step kinematics (displaced,
+    moving and accelerating, so that every term of the wall rows counts)."""
+    from sphfsi.fluid_service.scene import STRUCTURE, build_solver
+    case, _ = load_case(GATE, ["numerics.dx=0.0025", 'coupling.scheme="implicit"', f'coupling.interface="{interface}"'])
+    solver = build_solver(case, "case")
+    b = next(b for b in solver.boundaries if b.name == STRUCTURE)
+    height = (b.x[:, 1] - b.x[:, 1].min()) / np.ptp(b.x[:, 1])
+    b.x = b.x + np.column_stack([0.002 * height ** 2, np.zeros(len(b))])
+    b.v = np.column_stack([0.08 * height ** 2, -0.01 * height])
+    b.a = np.column_stack([3.0 * height, np.zeros(len(b))])
+    return solver, b
+
+
+def _step(solver):
+    solver.step(solver.time_step())
+    return solver.p.copy()
+
+
+def test_robin_rows_given_the_force_of_the_given_kinematics_answer_the_dirichlet_pressure():
+    """The implicit Robin rows take in the change of the structure's force from the one its given kinematics
+    answer: given the force the Dirichlet rows make of those kinematics, the change is none and the pressure is the
+    Dirichlet one (the two interfaces share their fixed point; only the PPE's tolerance, 1e-7, lies between)."""
+    dirichlet, b_d = _gate_fluid("dirichlet")
+    assert b_d.inertia is None and b_d.velocity_at_step_end
+    p_d = _step(dirichlet)
+    robin, b_r = _gate_fluid("robin")
+    assert b_r.inertia is not None and b_r.velocity_at_step_end
+    b_r.force = b_d.force.copy()
+    p_r = _step(robin)
+    scale = np.abs(b_d.force).max()
+    assert np.abs(b_r.force - b_d.force).max() < 1e-5 * scale   # measured 2.8e-8
+    assert np.abs(p_r - p_d).max() < 1e-5 * np.abs(p_d).max()   # measured 3.5e-7
+    # given another force (none), the rows answer another pressure: the structure gives way to the whole load
+    robin, b_r = _gate_fluid("robin")
+    b_r.force = np.zeros_like(b_d.force)
+    _step(robin)
+    assert np.abs(b_r.force - b_d.force).max() > 0.2 * scale   # measured 0.84
