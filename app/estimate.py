@@ -10,7 +10,8 @@ of the same participants.
             times that scale in the dam break, 1.75 times in the baffle's splash (docs/tradeoff.md): no one factor
             fits both, so none is applied
     coupled the implicit scheme repeats both for every iteration of a window: ITERATIONS per window (IQN-ILS on the
-            gate and the baffle: 2.3-3.2 on average over a run, 4-7 in the first windows)
+            gate and the baffle: 2.3-3.2 on average over a run, 4-7 in the first windows; the Robin interface
+            1.2-1.4)
 
 The estimate's accuracy is measured in docs/tradeoff.md on runs not used to make it.
 """
@@ -19,9 +20,11 @@ import os
 import statistics
 import time
 
-# implicit coupling iterations per window: the mean over the gate and the baffle at both their resolutions with
-# IQN-ILS and tolerance 1e-4 (3.17, 2.72, 2.42, 2.34; docs/tradeoff.md)
-ITERATIONS = 2.7
+# implicit coupling iterations per window, by the fluid's interface: the mean over the gate and the baffle at both
+# their resolutions with IQN-ILS and tolerance 1e-4 (3.17, 2.72, 2.42, 2.34; docs/tradeoff.md); with the Robin
+# interface, iterated plainly, the coarse gate, the coarse and the default baffle (1.20-1.43, 1.41, 1.33;
+# benchmarks/results/implicit_robin_*.md)
+ITERATIONS = {"dirichlet": 2.7, "robin": 1.4}
 WARM_UP_S = 0.6          # untimed: a solid's first second of steps is up to 40 % slower than the rest (measured)
 TIMING_BUDGET_S = 0.5    # then timed in chunks until this much time is spent
 TIMED_FLUID_STEPS = 5    # at least
@@ -132,7 +135,7 @@ def estimate(case, participants, infos) -> dict:
         _time_participants(case, by_kind, out, advances)
     out["others_cores"] = others.cores
     if case.coupled and case.coupling_settings.scheme == "implicit":
-        out["iterations_per_window"] = ITERATIONS
+        out["iterations_per_window"] = ITERATIONS[case.coupling_settings.interface]
     total = sum(p["steps"] * p["seconds_per_step"] for p in out["parts"].values())
     out["wall_time_s"] = total * out["iterations_per_window"]
     return out

@@ -28,13 +28,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 
-from results_io import record_result  # noqa: E402  (benchmarks/)
+from results_io import RESULTS, record_result  # noqa: E402  (benchmarks/)
 
 CASES = {"gate": ROOT / "cases" / "elastic_gate.toml", "baffle": ROOT / "cases" / "elastic_baffle.toml"}
 # every variant spells out the keys the defaults changed in (so that it means the same after a change): the
 # scheme and the fluid's interface condition (the gate's default became explicit with the Robin interface on
-# 2026-12-18), the acceleration's reuse and scaling
-_IMPLICIT = ("coupling.scheme=implicit", "coupling.interface=dirichlet")
+# 2026-12-18, the baffle's implicit with it and the second-order guess on 2026-12-22), the first guess, the
+# acceleration's reuse and scaling (a key given twice: the later one holds)
+_IMPLICIT = ("coupling.scheme=implicit", "coupling.interface=dirichlet", "coupling.predictor=velocity")
 _PLAIN = (*_IMPLICIT, "coupling.acceleration.reuse_windows=0", "coupling.acceleration.scaling=none")
 VARIANTS = {
     "iqn_ils": ("IQN-ILS, no reuse, velocities in m/s (the default until 2026-12)", _PLAIN),
@@ -104,6 +105,39 @@ def _run(case: Path, sets, out: Path) -> dict:
     return row
 
 
+def _history_difference(ref, row) -> str:
+    both = min(len(ref or []), len(row.get("tip_x") or []))
+    return f"{1000 * max(abs(a - b) for a, b in zip(ref[:both], row['tip_x'][:both])):.2f} mm" if both else ""
+
+
+def table(rows, command: str) -> str:
+    """The summary of a run's rows (also rebuilt from a recorded run: --table-only)."""
+    tight = {r["case"]: r.get("tip_x") for r in rows if r["variant"] == TIGHT}
+    lines = [f"# Coupling variants ({time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores)",
+             "", f"`{command}`, in process on one thread, one run each, variants alternated. Iterations: evaluations "
+             "of the fluid and the solid per window. Tip histories: the largest difference of the tip's x over the "
+             f"run, against the case's first variant and, where it ran, against '{TIGHT}' (the answer the "
+             "tolerance converges to, nearest).", "",
+             "| case | variant | status | windows | iterations / window | one pass | first residual (median) | "
+             "wall [s] | peak | tip history vs the first variant | vs tolerance 1e-5 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    first = {}
+    for r in rows:
+        ref = first.setdefault(r["case"], r.get("tip_x"))
+        peak = r.get("peak", {})
+        peak_text = ", ".join(f"{k} {v * 1000:.2f} mm" if not k.endswith("time_s") else f"at {v:.3f} s"
+                              for k, v in peak.items())
+        lines.append(f"| {r['case']} | {r['variant']} | {r['status']} | {r.get('windows', '')} | "
+                     f"{r.get('mean_iterations') or float('nan'):.2f} | {100 * r.get('one_pass', 0):.0f} % | "
+                     f"{r.get('first_residual_median') or float('nan'):.2g} | {r.get('wall_s', float('nan')):.1f} | "
+                     f"{peak_text} | {_history_difference(ref, r)} | "
+                     f"{_history_difference(tight[r['case']], r) if r['case'] in tight else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+TIGHT = "tolerance 1e-5"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="gate,baffle")
@@ -112,7 +146,14 @@ def main(argv=None) -> int:
     ap.add_argument("--baffle-dx", default="0.0073")
     ap.add_argument("--end-time", default=None, help="case.end_time for every run (default: each case's own)")
     ap.add_argument("--name", default="implicit_coupling")
+    ap.add_argument("--table-only", action="store_true",
+                    help="rewrite NAME.md from the last run recorded in NAME.jsonl, running nothing")
     args = ap.parse_args(argv)
+    if args.table_only:
+        last = json.loads((RESULTS / f"{args.name}.jsonl").read_text().splitlines()[-1])
+        command = f"python benchmarks/implicit_coupling.py {' '.join(_quoted(a) for a in last['argv'])}"
+        (RESULTS / f"{args.name}.md").write_text(table(last["rows"], command))
+        return 0
     names = [v.strip() for v in args.variants.split(",") if v.strip()]
     rows = []
     with tempfile.TemporaryDirectory(prefix="sphfsi_implicit_") as tmp:
@@ -125,29 +166,14 @@ def main(argv=None) -> int:
                                                               Path(tmp) / f"{case}_{len(rows)}")}
                 rows.append(row)
                 print(json.dumps({k: v for k, v in row.items() if k != "tip_x"}), flush=True)
-    lines = [f"# Coupling variants ({time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores)",
-             "", f"`python benchmarks/implicit_coupling.py --cases {args.cases} --gate-dx {args.gate_dx} --baffle-dx "
-             f"{args.baffle_dx}{' --end-time ' + args.end_time if args.end_time else ''}`, in process on one thread, "
-             "one run each, variants alternated. Iterations: evaluations of the fluid and the solid per window.", "",
-             "| case | variant | status | windows | iterations / window | one pass | first residual (median) | "
-             "wall [s] | peak | tip history vs the first variant |", "|---|---|---|---|---|---|---|---|---|---|"]
-    first = {}
-    for r in rows:
-        ref = first.setdefault(r["case"], r.get("tip_x"))
-        both = min(len(ref or []), len(r.get("tip_x") or []))
-        diff = (f"{1000 * max(abs(a - b) for a, b in zip(ref[:both], r['tip_x'][:both])):.2f} mm"
-                if both else "")
-        peak = r.get("peak", {})
-        peak_text = ", ".join(f"{k} {v * 1000:.2f} mm" if not k.endswith("time_s") else f"at {v:.3f} s"
-                              for k, v in peak.items())
-        lines.append(f"| {r['case']} | {r['variant']} | {r['status']} | {r.get('windows', '')} | "
-                     f"{r.get('mean_iterations') or float('nan'):.2f} | {100 * r.get('one_pass', 0):.0f} % | "
-                     f"{r.get('first_residual_median') or float('nan'):.2g} | {r.get('wall_s', float('nan')):.1f} | "
-                     f"{peak_text} | {diff} |")
-    summary = "\n".join(lines) + "\n"
+    summary = table(rows, f"python benchmarks/implicit_coupling.py {' '.join(_quoted(a) for a in sys.argv[1:])}")
     print(summary)
     record_result(args.name, {"date": time.strftime("%Y-%m-%d %H:%M"), "argv": sys.argv[1:], "rows": rows}, summary)
     return 0
+
+
+def _quoted(arg: str) -> str:
+    return f'"{arg}"' if any(c in arg for c in " ,+") else arg
 
 
 if __name__ == "__main__":

@@ -35,9 +35,10 @@ MEASURED = {
     # explicit with the fluid's Robin interface, the gate's scheme since 2026-12-18 (measured that day)
     "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.0771), (0.00125, -0.0763)),
                              "6a2be44b5cf7910f"),
-    # implicit, measured again on 2026-12-18 to 0.3 s (the coupling and PPE defaults of that day)
+    # implicit with the fluid's Robin interface and the second-order first guess, the baffle's coupling since
+    # 2026-12-22 (measured that day to 0.3 s)
     "elastic_baffle": Measured("numerics.dx", "first_peak_error",
-                               ((0.0146, 0.0434), (0.0073, 0.0756), (0.00365, -0.0446)), "f50225a64b42ccdb"),
+                               ((0.0146, 0.0433), (0.0073, 0.0728), (0.00365, 0.0173)), "9e9b7d748943b288"),
 }
 
 # settings that do not change what the metric measures, or that the entry varies itself

@@ -254,7 +254,8 @@ def test_implicit_windows_without_a_load_across_the_interface_take_one_pass():
     """The coarse baffle before the water reaches it: the fluid exerts no force, so the solid's answer does not
     depend on the guess and one evaluation is the window's answer, although the relative residual of the
     baffle's small free motion is above the tolerance (the guess carries it on at its last velocity)."""
-    case, _ = load_case(BAFFLE, ["numerics.dx=0.0073", 'coupling.scheme="implicit"'])
+    case, _ = load_case(BAFFLE, ["numerics.dx=0.0073", 'coupling.scheme="implicit"', 'coupling.interface="dirichlet"',
+                                 'coupling.predictor="velocity"'])
     solid, fluid = build_participants(case, str(BAFFLE))
     solid.initialise()
     fluid.initialise()

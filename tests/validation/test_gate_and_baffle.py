@@ -33,7 +33,8 @@ def test_default_resolution_elastic_gate_peak_within_20_percent_of_the_experimen
 
 @pytest.mark.validation
 def test_default_resolution_elastic_baffle_within_10_percent_of_the_pfem_peak(baffle):
-    # first peak within 10 % of the PFEM curve's 0.0483 m; measured -4.5 % with the baffle's weight (docs/validation.md)
+    # first peak within 10 % of the PFEM curve's 0.0483 m; measured +1.7 % with the baffle's weight and the Robin
+    # interface, 2026-12-22 (docs/validation.md)
     print("elastic baffle:", baffle["measured"])
     assert abs(baffle["measured"]["first_peak_rel_error"]) < 0.10
     assert baffle["passed"] and baffle["tolerance"] == 0.10
