@@ -62,7 +62,13 @@ MiB = 1 << 20
 BASE_PROCESS = 290 * MiB        # one process holding the coupler and the participants (--transport inprocess)
 BASE_SERVICE = 250 * MiB        # one participant service: python, numpy, numba's kernels, scipy, pyamg
 BASE_COUPLER = 100 * MiB        # the coupler while its participants run as services
-FLUID_BYTES = 1550              # per fluid-side particle (fluid, wall, moving wall, structure) in one process
+# Measured again on 2026-12-22 (label fit-2026-12-22), the fluid's per-particle cost having doubled with the
+# faster step of 2026-12-19/22 (the pairs' kernel gradients kept per neighbour list, the freed blocks kept by
+# glibc for the next step, core/allocation.py): the dam break in one process 270 MiB at 4418 fluid-side particles,
+# 416 at 56018, 902 at 214418, 2975 at 838418 (3217-3483 bytes a particle between them); as a service at 214418
+# 1013 MiB (the processes summed 1408 with the coupler). A cold numba cache at 214418: 1108 MiB here, 1215 in a
+# fresh clone's test run.
+FLUID_BYTES = 3350              # per fluid-side particle (fluid, wall, moving wall, structure) in one process
 SOLID_BYTES = 2000              # per solid particle in one process
 SERVICE_BYTES = {"fluid": 100, "solid": 430}   # more per particle of a participant that runs as a service
 

@@ -35,7 +35,7 @@ BAD_FLUID = {
     "probe without a fluid": (['probes.tip={body = "solid", position = [0.0, 0.0]}'],
                               "probes.tip.body = 'solid' but the case has no [solid] section"),
     # refused before anything is built (it died of MemoryError after 80 s) or written (frames while time stood still)
-    "dx 1e-5, memory": (["numerics.dx=1e-5"], "numerics.dx = 1e-05: the run would need about 656 GiB of memory"),
+    "dx 1e-5, memory": (["numerics.dx=1e-5"], "numerics.dx = 1e-05: the run would need about 1.34 TiB of memory"),
     "interval 1e-300": (["output.interval=1e-300"], "output.interval = 1e-300 s: 2.6e+299 intervals"),
     "frames over the cap": (["output.interval=1e-6"], "output.interval = 1e-06: 260,001 frames"),
 }

@@ -92,7 +92,7 @@ def test_check_estimates_the_wall_time_from_a_timing_of_the_case(plate_check):
 
 def test_check_estimates_particles_memory_and_output(dam_check):
     assert "  particles: 3,200 fluid, 1,218 wall particles (4,418 in all)" in dam_check
-    assert "  memory: about 357 MiB (coupler 100 MiB, fluid service 257 MiB;" in dam_check
+    assert "  memory: about 365 MiB (coupler 100 MiB, fluid service 265 MiB;" in dam_check
     assert "  output: 27 frames, 131 probe rows, result.h5 about 9.07 MiB (caps 100,000 frames" in dam_check
 
 
@@ -101,7 +101,7 @@ def test_check_refuses_dx_1e_5_at_once_naming_the_key_and_the_estimate():
     result = sphfsi("check", str(DAM), "--set", "numerics.dx=1e-5")
     took = time.perf_counter() - start
     assert result.returncode == 2 and result.stderr.count("\n") == 1
-    assert "numerics.dx = 1e-05: the run would need about 656 GiB of memory (426 million fluid" in result.stderr
+    assert "numerics.dx = 1e-05: the run would need about 1.34 TiB of memory (426 million fluid" in result.stderr
     # the command's start-up (the interpreter, numpy, h5py, pydantic) and nothing else: building the scene took 80 s
     # and ended in MemoryError; on a quiet machine this is 0.8 s
     assert took < 10, took

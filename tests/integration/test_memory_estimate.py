@@ -1,7 +1,8 @@
 """The start-up estimate (app/sanity.py) against a real run: the dam break at 214 418 fluid-side particles
 (numerics.dx = 0.00045625, 64 times the standard's), two steps in one process (the first step alone peaks lower, at
 506 MiB), its peak RSS as the kernel counts it (ru_maxrss) and the result.h5 it wrote. Measured when the estimate
-was made: 596 MiB against 607 estimated, 28.14 MiB of result.h5 against 28.17 (benchmarks/memory.py,
+was refitted (2026-12-22): 902 MiB against 975 estimated with numba's cache warm, 1108-1215 MiB with it cold (a
+fresh clone's first run compiles in the process), 28.14 MiB of result.h5 against 28.17 (benchmarks/memory.py,
 benchmarks/results/memory.jsonl). 13-36 s, as busy as the machine is."""
 import os
 import subprocess

@@ -76,7 +76,7 @@ def test_dx_1e_5_is_refused_at_once_naming_the_key_and_the_estimate():
         sanity.check_run(case, str(DAM))
     assert time.perf_counter() - start < 0.1          # counted from the keys: nothing is built
     msg = str(e.value)
-    assert msg.startswith(f"{DAM}: numerics.dx = 1e-05: the run would need about 656 GiB of memory")
+    assert msg.startswith(f"{DAM}: numerics.dx = 1e-05: the run would need about 1.34 TiB of memory")
     assert "426 million fluid" in msg and "this machine has available" in msg and "\n" not in msg
 
 
