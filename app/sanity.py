@@ -66,8 +66,9 @@ BASE_COUPLER = 100 * MiB        # the coupler while its participants run as serv
 # faster step of 2026-12-19/22 (the pairs' kernel gradients kept per neighbour list, the freed blocks kept by
 # glibc for the next step, core/allocation.py): the dam break in one process 270 MiB at 4418 fluid-side particles,
 # 416 at 56018, 902 at 214418, 2975 at 838418 (3217-3483 bytes a particle between them); as a service at 214418
-# 1013 MiB (the processes summed 1408 with the coupler). A cold numba cache at 214418: 1108 MiB here, 1215 in a
-# fresh clone's test run.
+# 1013 MiB (the processes summed 1408 with the coupler); without glibc keeping the freed blocks 824 MiB at 214418
+# (so 78 MiB of it is that, the rest the step's own arrays). A cold numba cache at 214418: 1108 MiB here, 1215 in
+# a fresh clone's test run.
 FLUID_BYTES = 3350              # per fluid-side particle (fluid, wall, moving wall, structure) in one process
 SOLID_BYTES = 2000              # per solid particle in one process
 SERVICE_BYTES = {"fluid": 100, "solid": 430}   # more per particle of a participant that runs as a service
