@@ -104,9 +104,7 @@ class ServiceHandle:
         self.context = context
         self.max_message_bytes = max_message_bytes
         self.coupler_timeout = coupler_timeout
-        # per-launch CurveZMQ keys: the service's reach it through its environment, the client's stay here
-        self.server_keys, self.client_keys = security.ephemeral()
-        self.secure = security.client_options(self.client_keys)
+        self.server_keys = self.client_keys = self.secure = None
         self.picked = endpoint is None
         self.endpoint = endpoint
         self.process = None
@@ -131,6 +129,13 @@ class ServiceHandle:
     def _start(self) -> None:
         if self.picked:
             self.endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
+        # per-launch credentials: the service's reach it through its environment, the client's stay here; on
+        # the loopback a password (nothing there to encrypt against, security.py), elsewhere CurveZMQ keys
+        if security.is_loopback(self.endpoint):
+            self.server_keys = self.client_keys = security.ephemeral_password()
+        else:
+            self.server_keys, self.client_keys = security.ephemeral()
+        self.secure = security.client_options(self.client_keys)
         out = self.log
         # the service runs from this interpreter's environment, where sphfsi is installed; its keys travel in
         # its environment, never on its command line

@@ -1,20 +1,25 @@
-"""CurveZMQ on the service connections: every message authenticated and encrypted, and only allowed clients heard.
+"""Who may speak to a service: only clients holding the run's credentials complete a connection.
 
-A service holds a server key pair and a set of allowed client public keys; pyzmq's ZAP authenticator (a thread
-of the service's context) admits a connection only if its client key is one of them. A client without an
-allowed key completes no handshake: it gets no answer and changes nothing.
-
-Keys:
-- services that `sphfsi run` launches: a fresh server and client key pair per run (ephemeral()), handed to the
-  child in its environment (SERVER_SECRET_ENV, ALLOWED_ENV: never on the command line, where `ps` shows it);
-- services started by hand: `sphfsi keys generate DIR` writes server.key / server.key_secret and client.key /
-  client.key_secret (zmq.auth's certificate files); `serve --curve-secret DIR/server.key_secret --allow
-  DIR/client.key` and `run --curve DIR` (the client's secret and the server's public key) use them.
+pyzmq's ZAP authenticator (a thread of the service's context) admits a connection only with the right
+credentials; a client without them completes no handshake: it gets no answer and changes nothing. Two kinds:
+- a per-launch password (ZAP PLAIN) for the services `sphfsi run` launches on this host's loopback: the
+  password authenticates the connection and the traffic then goes unencrypted. Only root can read loopback
+  traffic, and root can read the processes' memory too, so encryption there protected nothing more, while it
+  cost most of a coupled round trip (CurveZMQ about 190 MB/s here: a 66 KB round trip 0.91 ms against 0.21 ms;
+  docs/benchmarks.md). The password reaches the child in its environment (PASSWORD_ENV), as the keys did;
+- CurveZMQ (every message authenticated and encrypted) for services started by hand, which may be on other
+  hosts: a server key pair and a set of allowed client public keys. `sphfsi keys generate DIR` writes
+  server.key / server.key_secret and client.key / client.key_secret (zmq.auth's certificate files); `serve
+  --curve-secret DIR/server.key_secret --allow DIR/client.key` and `run --curve DIR` (the client's secret and
+  the server's public key) use them. A launched service bound elsewhere than the loopback gets fresh CurveZMQ
+  keys (ephemeral()), handed over in its environment (SERVER_SECRET_ENV, ALLOWED_ENV).
+Credentials never travel on a command line, where `ps` shows them.
 
 Binding a non-loopback address without CURVE is refused unless the operator says --insecure (check_bind).
 """
 import ipaddress
 import os
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +29,8 @@ from zmq.auth.thread import ThreadAuthenticator
 
 SERVER_SECRET_ENV = "SPHFSI_CURVE_SERVER_SECRET"   # z85 server secret key of a launched service
 ALLOWED_ENV = "SPHFSI_CURVE_ALLOWED"               # z85 client public keys it admits, comma-separated
+PASSWORD_ENV = "SPHFSI_SERVICE_PASSWORD"           # the ZAP PLAIN password of a service launched on loopback
+PLAIN_USER = b"sphfsi-coupler"
 
 
 class KeyError_(ValueError):
@@ -44,6 +51,20 @@ class ClientKeys:
     server_public: bytes
 
 
+@dataclass(frozen=True)
+class Password:
+    """ZAP PLAIN credentials, the same object on both ends (the service's and the coupler's)."""
+    password: bytes
+
+    def __repr__(self) -> str:   # never printed in a log or a traceback
+        return "Password(<hidden>)"
+
+
+def ephemeral_password() -> Password:
+    """A fresh password for one launched service (256 random bits)."""
+    return Password(secrets.token_urlsafe(32).encode())
+
+
 def ephemeral() -> tuple[ServerKeys, ClientKeys]:
     """A server and a client key pair for one launched service, the client allowed."""
     server_public, server_secret = zmq.curve_keypair()
@@ -52,14 +73,24 @@ def ephemeral() -> tuple[ServerKeys, ClientKeys]:
             ClientKeys(client_public, client_secret, server_public))
 
 
-def to_environment(keys: ServerKeys) -> dict:
+def to_environment(keys: ServerKeys | Password) -> dict:
+    if isinstance(keys, Password):
+        return {PASSWORD_ENV: keys.password.decode()}
     return {SERVER_SECRET_ENV: keys.secret.decode(), ALLOWED_ENV: ",".join(k.decode() for k in keys.allowed)}
 
 
-def from_environment(environ=os.environ) -> ServerKeys | None:
-    """The server keys a launcher handed over (removed from the environment once read), or None."""
+def from_environment(environ=os.environ) -> ServerKeys | Password | None:
+    """The credentials a launcher handed over (removed from the environment once read), or None."""
+    password = environ.pop(PASSWORD_ENV, None)
     secret = environ.pop(SERVER_SECRET_ENV, None)
     allowed = environ.pop(ALLOWED_ENV, None)
+    if password is not None:
+        if secret is not None:
+            raise KeyError_(f"{PASSWORD_ENV} and {SERVER_SECRET_ENV} are both set: give one")
+        if len(password) < 16:
+            raise KeyError_(f"{PASSWORD_ENV}: {len(password)} characters, too short to guard a service "
+                            f"(at least 16)")
+        return Password(password.encode())
     if secret is None:
         return None
     try:
@@ -117,16 +148,22 @@ class _Allowed:
 
 
 class ServerGuard:
-    """The ZAP authenticator of a service's context, admitting the allowed client keys; apply(socket) makes a
-    socket a CURVE server with the service's keys (before it binds)."""
+    """The ZAP authenticator of a service's context, admitting the run's password or the allowed client keys;
+    apply(socket) makes a socket a PLAIN or CURVE server with them (before it binds)."""
 
-    def __init__(self, context: zmq.Context, keys: ServerKeys):
+    def __init__(self, context: zmq.Context, keys: ServerKeys | Password):
         self.keys = keys
         self.auth = ThreadAuthenticator(context)
         self.auth.start()
-        self.auth.configure_curve_callback("*", credentials_provider=_Allowed(keys.allowed))
+        if isinstance(keys, Password):
+            self.auth.configure_plain("*", {PLAIN_USER.decode(): keys.password.decode()})
+        else:
+            self.auth.configure_curve_callback("*", credentials_provider=_Allowed(keys.allowed))
 
     def apply(self, sock: zmq.Socket) -> None:
+        if isinstance(self.keys, Password):
+            sock.plain_server = True
+            return
         sock.curve_secretkey = self.keys.secret
         sock.curve_publickey = self.keys.public
         sock.curve_server = True
@@ -135,8 +172,14 @@ class ServerGuard:
         self.auth.stop()
 
 
-def client_options(keys: ClientKeys):
-    """A callable setting CURVE client options on a socket (before it connects)."""
+def client_options(keys: ClientKeys | Password):
+    """A callable setting a client's PLAIN or CURVE options on a socket (before it connects)."""
+    if isinstance(keys, Password):
+        def apply_password(sock: zmq.Socket) -> None:
+            sock.plain_username = PLAIN_USER
+            sock.plain_password = keys.password
+        return apply_password
+
     def apply(sock: zmq.Socket) -> None:
         sock.curve_secretkey = keys.secret
         sock.curve_publickey = keys.public

@@ -359,11 +359,11 @@ class _Watch(threading.Thread):
     docs/benchmarks.md)."""
 
     def __init__(self, service: "Service", ctx: zmq.Context, endpoint: str, peers: "_PeerWatch", *, parent,
-                 idle_grace: float, coupler_timeout: float, log, curve_server=None, heartbeat_port=None):
+                 idle_grace: float, coupler_timeout: float, log, guard_socket=None, heartbeat_port=None):
         super().__init__(name=f"{service.kind}-service-watch", daemon=True)
         self.service, self.ctx, self.endpoint, self.peers = service, ctx, endpoint, peers
         self.parent, self.idle_grace, self.coupler_timeout = parent, idle_grace, coupler_timeout
-        self.log, self.curve_server, self.heartbeat_port = log, curve_server, heartbeat_port
+        self.log, self.guard_socket, self.heartbeat_port = log, guard_socket, heartbeat_port
         self.bound = threading.Event()
         self.bind_error = None
         self.heartbeat_endpoint = None
@@ -379,8 +379,8 @@ class _Watch(threading.Thread):
     def run(self) -> None:
         sock = self.ctx.socket(zmq.ROUTER)
         set_socket_options(sock, HEARTBEAT_MAX_MESSAGE_BYTES)
-        if self.curve_server is not None:
-            self.curve_server(sock)
+        if self.guard_socket is not None:
+            self.guard_socket(sock)
         try:
             try:
                 sock.bind(heartbeat_bind_address(self.endpoint, self.heartbeat_port))
@@ -465,7 +465,8 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
     """Serve one `kind` participant built by `factory(case, source)` at `endpoint` (see the module docstring).
     Returns the exit status: 0 after shutdown, 0 when the coupler has gone (connections, silence or parent
     process), EXIT_BIND_FAILED when the endpoint (or the heartbeat port) cannot be bound. `keys`
-    (security.ServerKeys): CurveZMQ, only the allowed client keys admitted. `heartbeat_port`: the heartbeat
+    (security.ServerKeys or security.Password): CurveZMQ with only the allowed client keys admitted, or the run's
+    password (ZAP PLAIN, loopback only). `heartbeat_port`: the heartbeat
     endpoint's port (tcp; default: one the system picks)."""
     def log(message):
         if not quiet:
@@ -492,7 +493,7 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
             return EXIT_BIND_FAILED
         watch = _Watch(service, ctx, endpoint, _PeerWatch(monitor), parent=parent, idle_grace=idle_grace,
                        coupler_timeout=coupler_timeout, log=log,
-                       curve_server=guard.apply if guard is not None else None, heartbeat_port=heartbeat_port)
+                       guard_socket=guard.apply if guard is not None else None, heartbeat_port=heartbeat_port)
         watch.start()
         watch.bound.wait()
         if watch.bind_error is not None:
@@ -571,7 +572,8 @@ EXIT_BAD_INPUT = 2   # a service's options or keys cannot be used
 
 
 def _keys(args):
-    """The CurveZMQ keys of this service: handed over by a launcher in the environment, or from files."""
+    """The credentials of this service: handed over by a launcher in the environment (a password or CurveZMQ
+    keys), or CurveZMQ keys from files."""
     keys = security.from_environment()
     if args.curve_secret is not None:
         keys = security.load_server(args.curve_secret, args.allow)
@@ -601,6 +603,11 @@ def run_serve(kind: str, factory, args) -> int:
         except ValueError as e:
             print(f"{kind} service: error: --heartbeat-port: {e}", file=sys.stderr, flush=True)
             return EXIT_BAD_INPUT
+    if isinstance(keys, security.Password) and not security.is_loopback(args.endpoint):
+        print(f"{kind} service: error: {args.endpoint} is reachable from other hosts, where a password would "
+              f"travel in plain text: give CurveZMQ keys (--curve-secret, --allow) instead of "
+              f"{security.PASSWORD_ENV}", file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
     refusal = security.check_bind(args.endpoint, keys is not None, args.insecure)
     if refusal:
         print(f"{kind} service: error: {refusal}", file=sys.stderr, flush=True)

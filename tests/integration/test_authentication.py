@@ -1,6 +1,8 @@
-"""No one in where they don't belong: services speak CurveZMQ, launched ones with keys made for the run, those
-started by hand with keys from `sphfsi keys generate`; a client without an allowed key gets no answer and
-changes nothing; an address other hosts can reach is not served without CURVE unless --insecure."""
+"""No one in where they don't belong: launched services admit only the run's password (on the loopback), those
+started by hand speak CurveZMQ with keys from `sphfsi keys generate`; a client without the password or an allowed
+key gets no answer and changes nothing; an address other hosts can reach is not served without CURVE unless
+--insecure, and never with a password."""
+import os
 import subprocess
 import sys
 import time
@@ -9,8 +11,8 @@ import pytest
 import zmq
 
 from sphfsi.core.case import load_case
-from sphfsi.core.protocol import wire
-from sphfsi.coupler.launcher import free_loopback_port
+from sphfsi.core.protocol import security, wire
+from sphfsi.coupler.launcher import free_loopback_port, launch
 
 from support.cli import sphfsi
 from support.paths import PLATE
@@ -40,15 +42,18 @@ def _service_endpoint(coupler_pid: int) -> str:
     raise AssertionError("no solid service")
 
 
-def _foreign_requests(endpoint: str, curve: bool) -> list:
-    """Every foreign request, plain or with a CURVE key nobody allowed; returns the answers that came."""
+def _foreign_requests(endpoint: str, mechanism: str) -> list:
+    """Every foreign request without credentials ("null"), with a CURVE key nobody allowed ("curve") or with a
+    guessed password ("plain"); returns the answers that came."""
     ctx = zmq.Context.instance()
     _, raw = load_case(PLATE, ["numerics.dx=0.005"])
     answers = []
     for op in FOREIGN_OPS:
         sock = ctx.socket(zmq.REQ)
         sock.setsockopt(zmq.LINGER, 0)
-        if curve:
+        if mechanism == "plain":
+            sock.plain_username, sock.plain_password = b"sphfsi-coupler", b"guessed-password-0123456789"
+        if mechanism == "curve":
             public, secret = zmq.curve_keypair()
             server_public, _ = zmq.curve_keypair()   # it does not know the service's key either
             sock.curve_publickey, sock.curve_secretkey, sock.curve_serverkey = public, secret, server_public
@@ -74,7 +79,7 @@ def attacked(tmp_path_factory):
         assert time.monotonic() < deadline and coupler.poll() is None
         time.sleep(0.05)
     endpoint = _service_endpoint(coupler.pid)
-    answers = _foreign_requests(endpoint, curve=False) + _foreign_requests(endpoint, curve=True)
+    answers = [a for mechanism in ("null", "curve", "plain") for a in _foreign_requests(endpoint, mechanism)]
     _, err = coupler.communicate(timeout=300)
     return coupler.returncode, err, answers, base
 
@@ -100,7 +105,7 @@ def test_launched_service_keys_are_not_on_its_command_line(tmp_path):
                 break
             assert time.monotonic() < deadline
             time.sleep(0.05)
-        assert "CURVE" not in args and "secret" not in args.lower()
+        assert "CURVE" not in args and "secret" not in args.lower() and "password" not in args.lower()
     finally:
         coupler.communicate(timeout=300)
 
@@ -168,3 +173,49 @@ def test_wrong_key_files_are_one_line_exit_2(tmp_path):
                              str(tmp_path / "bad.key_secret"), "--allow", str(tmp_path / "bad.key_secret")],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "bad.key_secret" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_password_is_never_served_where_other_hosts_reach(tmp_path):
+    endpoint = f"tcp://0.0.0.0:{free_loopback_port()}"
+    env = {**os.environ, security.PASSWORD_ENV: "a-password-long-enough-to-be-taken"}
+    result = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint, "--insecure"],
+                            capture_output=True, text=True, timeout=60, env=env)
+    assert result.returncode == 2 and "plain text" in result.stderr and "--curve-secret" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("environment, named", [
+    ({security.PASSWORD_ENV: "qx7Zr9"}, "too short"),
+    ({security.PASSWORD_ENV: "a-password-long-enough-to-be-taken", security.SERVER_SECRET_ENV: "x" * 40}, "both set"),
+])
+def test_unusable_handed_over_credentials_are_one_line_exit_2(environment, named):
+    env = {**os.environ, **environment}
+    result = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint",
+                             f"tcp://127.0.0.1:{free_loopback_port()}"], capture_output=True, text=True, timeout=60,
+                            env=env)
+    assert result.returncode == 2 and named in result.stderr and security.PASSWORD_ENV in result.stderr
+    assert "Traceback" not in result.stderr and environment[security.PASSWORD_ENV] not in result.stderr
+
+
+def _handshake(endpoint: str, password: bytes | None) -> bool:
+    sock = zmq.Context.instance().socket(zmq.REQ)
+    sock.setsockopt(zmq.LINGER, 0)
+    if password is not None:
+        sock.plain_username, sock.plain_password = security.PLAIN_USER, password
+    sock.connect(endpoint)
+    sock.send(wire.encode_request(1, "handshake"))
+    answered = bool(sock.poll(5000)) and wire.decode_reply(sock.recv()).result["kind"] == "solid"
+    sock.close()
+    return answered
+
+
+def test_launched_loopback_service_answers_the_run_password_only():
+    handle = launch("solid")
+    try:
+        assert isinstance(handle.client_keys, security.Password)   # on loopback: no encryption to pay for
+        assert _handshake(handle.endpoint, handle.client_keys.password)
+        assert not _handshake(handle.endpoint, None)
+        assert not _handshake(handle.endpoint, b"wrong" + handle.client_keys.password)
+        assert "<hidden>" in repr(handle.client_keys)
+    finally:
+        handle.stop()
