@@ -2,16 +2,20 @@
 request costs below the participants (no msgpack, no participant), REQ to ROUTER over tcp on the loopback, the
 sockets set up as the services' are (security.py's ServerGuard and client options).
 
-    python benchmarks/round_trip.py [--sizes 1,16,66,264] [--trips 400] [--repeats 3]
+    python benchmarks/round_trip.py [--sizes 1,16,66,264] [--trips 400] [--repeats 3] [--idle-ms 0,5,15,50]
 
 Mechanisms: none (NULL), password (ZAP PLAIN: what launched services use), curve (CurveZMQ: services started by
 hand). Each size is sent each way (request and reply of that many KB); the median round trip of `trips`, best of
-`repeats` alternated. Writes benchmarks/results/round_trip.md (and appends to round_trip.jsonl).
+`repeats` alternated. Then, with the password and 16 KB, what a round trip costs beyond the server's own time
+when the server sleeps `idle-ms` before it answers, as a coupled participant computes while the coupler waits
+for it: the processes' wake-up from idle. Writes benchmarks/results/round_trip.md (and appends to
+round_trip.jsonl).
 """
 import argparse
 import multiprocessing as mp
 import os
 import statistics
+import struct
 import sys
 import time
 from pathlib import Path
@@ -36,7 +40,7 @@ def _credentials(mechanism: str):
     return None, None
 
 
-def _echo(endpoint: str, server_keys, ready) -> None:
+def _echo(endpoint: str, server_keys, ready, idle_s: float = 0.0) -> None:
     ctx = zmq.Context()
     guard = security.ServerGuard(ctx, server_keys) if server_keys is not None else None
     sock = ctx.socket(zmq.ROUTER)
@@ -49,6 +53,10 @@ def _echo(endpoint: str, server_keys, ready) -> None:
         if frames[-1] == b"stop":
             sock.send_multipart(frames)
             break
+        if idle_s:   # the reply's last 8 bytes say how long the server slept
+            start = time.perf_counter()
+            time.sleep(idle_s)
+            frames[-1] = frames[-1][:-8] + struct.pack("<d", time.perf_counter() - start)
         sock.send_multipart(frames)
     sock.close(linger=1000)
     if guard is not None:
@@ -56,13 +64,14 @@ def _echo(endpoint: str, server_keys, ready) -> None:
     ctx.term()
 
 
-def measure(mechanism: str, size_kb: int, trips: int) -> float:
-    """Median round trip in ms of `trips` requests of size_kb KB echoed back."""
+def measure(mechanism: str, size_kb: int, trips: int, idle_ms: float = 0.0) -> float:
+    """Median round trip in ms of `trips` requests of size_kb KB echoed back, less the server's sleep of
+    `idle_ms` before each answer."""
     from sphfsi.coupler.launcher import free_loopback_port
     endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
     server_keys, client_keys = _credentials(mechanism)
     ready = mp.Event()
-    echo = mp.Process(target=_echo, args=(endpoint, server_keys, ready))
+    echo = mp.Process(target=_echo, args=(endpoint, server_keys, ready, idle_ms / 1e3))
     echo.start()
     ready.wait(30)
     ctx = zmq.Context()
@@ -75,9 +84,10 @@ def measure(mechanism: str, size_kb: int, trips: int) -> float:
     for i in range(trips + 20):          # the first 20 warm the connection up (the handshake, the buffers)
         t0 = time.perf_counter()
         sock.send(payload)
-        sock.recv()
+        answer = sock.recv()
         if i >= 20:
-            times.append(time.perf_counter() - t0)
+            slept = struct.unpack("<d", answer[-8:])[0] if idle_ms else 0.0
+            times.append(time.perf_counter() - t0 - slept)
     sock.send(b"stop")
     sock.recv()
     sock.close(linger=0)
@@ -91,8 +101,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default="1,16,66,264", help="KB each way, comma-separated")
     ap.add_argument("--trips", type=int, default=400)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--idle-ms", default="0,5,15,50", help="the server's sleep before each answer, ms, comma-separated")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
+    idles = [float(s) for s in args.idle_ms.split(",")]
+    idle_trips = max(20, args.trips // 8)
     load = os.getloadavg()[0]
     best = {}
     for _ in range(args.repeats):
@@ -100,21 +113,31 @@ def main(argv=None) -> int:
             for mechanism in MECHANISMS:
                 ms = measure(mechanism, size, args.trips)
                 best[(mechanism, size)] = min(ms, best.get((mechanism, size), float("inf")))
+        for idle in idles:
+            ms = measure("password", 16, idle_trips, idle)
+            best[("idle", idle)] = min(ms, best.get(("idle", idle), float("inf")))
     date = time.strftime("%Y-%m-%d %H:%M")
     rows = ["| KB each way | " + " | ".join(f"{m} [ms]" for m in MECHANISMS) + " | curve / password |",
             "|---|" + "---|" * (len(MECHANISMS) + 1)]
     for size in sizes:
         cells = [f"{best[(m, size)]:.3f}" for m in MECHANISMS]
         rows.append(f"| {size} | " + " | ".join(cells) + f" | {best[('curve', size)] / best[('password', size)]:.2f} |")
+    idle_rows = ["| server's sleep before answering [ms] | round trip beyond it [ms] |", "|---|---|"]
+    idle_rows += [f"| {idle:g} | {best[('idle', idle)]:.3f} |" for idle in idles]
     summary = "\n".join([
         f"# A bare ZeroMQ round trip by security mechanism ({date}, {os.cpu_count()} cores)", "",
         f"`python benchmarks/round_trip.py --sizes {args.sizes} --trips {args.trips} --repeats {args.repeats}`: "
         f"REQ to ROUTER over tcp on the loopback between two processes, the message sent each way; the median of "
         f"{args.trips} round trips, best of {args.repeats} alternated. pyzmq {zmq.pyzmq_version()}, libzmq "
-        f"{zmq.zmq_version()}. 1-minute load average before: {load:.2f}.", "", *rows, ""])
+        f"{zmq.zmq_version()}. 1-minute load average before: {load:.2f}.", "", *rows, "",
+        f"With the password and 16 KB each way, the server sleeping before each answer (the client blocked in its "
+        f"receive meanwhile, as the coupler waits for a computing participant): the round trip less the sleep, "
+        f"median of {idle_trips}, best of {args.repeats}. What grows with the sleep is the processes' wake-up "
+        f"from idle, which every blocking exchange between processes pays here.", "", *idle_rows, ""])
     record_result("round_trip", {"date": date, "sizes_kb": sizes, "trips": args.trips, "repeats": args.repeats,
                                  "load_before": load,
-                                 "ms": {f"{m}|{s}": best[(m, s)] for m in MECHANISMS for s in sizes}}, summary)
+                                 "ms": {f"{m}|{s}": best[(m, s)] for m in MECHANISMS for s in sizes},
+                                 "idle_ms": {f"{i:g}": best[("idle", i)] for i in idles}}, summary)
     print(summary)
     return 0
 
