@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import zmq
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,22 +41,27 @@ def _credentials(mechanism: str):
     return None, None
 
 
-def _echo(endpoint: str, server_keys, ready, idle_s: float = 0.0) -> None:
+def _echo(endpoint: str, server_keys, ready, idle_s: float = 0.0, computing: bool = False) -> None:
     ctx = zmq.Context()
     guard = security.ServerGuard(ctx, server_keys) if server_keys is not None else None
     sock = ctx.socket(zmq.ROUTER)
     if guard is not None:
         guard.apply(sock)
     sock.bind(endpoint)
+    big = np.ones(8_000_000) if computing else None
     ready.set()
     while True:
         frames = sock.recv_multipart()
         if frames[-1] == b"stop":
             sock.send_multipart(frames)
             break
-        if idle_s:   # the reply's last 8 bytes say how long the server slept
+        if idle_s:   # the reply's last 8 bytes say how long the server slept or computed
             start = time.perf_counter()
-            time.sleep(idle_s)
+            if computing:   # sweeps over 64 MB, as a participant's kernels go through its arrays
+                while time.perf_counter() - start < idle_s:
+                    np.multiply(big, 1.0, out=big)
+            else:
+                time.sleep(idle_s)
             frames[-1] = frames[-1][:-8] + struct.pack("<d", time.perf_counter() - start)
         sock.send_multipart(frames)
     sock.close(linger=1000)
@@ -64,14 +70,14 @@ def _echo(endpoint: str, server_keys, ready, idle_s: float = 0.0) -> None:
     ctx.term()
 
 
-def measure(mechanism: str, size_kb: int, trips: int, idle_ms: float = 0.0) -> float:
-    """Median round trip in ms of `trips` requests of size_kb KB echoed back, less the server's sleep of
-    `idle_ms` before each answer."""
+def measure(mechanism: str, size_kb: int, trips: int, idle_ms: float = 0.0, computing: bool = False) -> float:
+    """Median round trip in ms of `trips` requests of size_kb KB echoed back, less the server's sleep (or, with
+    `computing`, its computing) of `idle_ms` before each answer."""
     from sphfsi.coupler.launcher import free_loopback_port
     endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
     server_keys, client_keys = _credentials(mechanism)
     ready = mp.Event()
-    echo = mp.Process(target=_echo, args=(endpoint, server_keys, ready, idle_ms / 1e3))
+    echo = mp.Process(target=_echo, args=(endpoint, server_keys, ready, idle_ms / 1e3, computing))
     echo.start()
     ready.wait(30)
     ctx = zmq.Context()
@@ -114,30 +120,35 @@ def main(argv=None) -> int:
                 ms = measure(mechanism, size, args.trips)
                 best[(mechanism, size)] = min(ms, best.get((mechanism, size), float("inf")))
         for idle in idles:
-            ms = measure("password", 16, idle_trips, idle)
-            best[("idle", idle)] = min(ms, best.get(("idle", idle), float("inf")))
+            for computing in (False, True):
+                key = ("computing" if computing else "idle", idle)
+                ms = measure("password", 16, idle_trips, idle, computing)
+                best[key] = min(ms, best.get(key, float("inf")))
     date = time.strftime("%Y-%m-%d %H:%M")
     rows = ["| KB each way | " + " | ".join(f"{m} [ms]" for m in MECHANISMS) + " | curve / password |",
             "|---|" + "---|" * (len(MECHANISMS) + 1)]
     for size in sizes:
         cells = [f"{best[(m, size)]:.3f}" for m in MECHANISMS]
         rows.append(f"| {size} | " + " | ".join(cells) + f" | {best[('curve', size)] / best[('password', size)]:.2f} |")
-    idle_rows = ["| server's sleep before answering [ms] | round trip beyond it [ms] |", "|---|---|"]
-    idle_rows += [f"| {idle:g} | {best[('idle', idle)]:.3f} |" for idle in idles]
+    idle_rows = ["| server's time before answering [ms] | beyond it, server sleeping [ms] | beyond it, server "
+                 "computing [ms] |", "|---|---|---|"]
+    idle_rows += [f"| {idle:g} | {best[('idle', idle)]:.3f} | {best[('computing', idle)]:.3f} |" for idle in idles]
     summary = "\n".join([
         f"# A bare ZeroMQ round trip by security mechanism ({date}, {os.cpu_count()} cores)", "",
         f"`python benchmarks/round_trip.py --sizes {args.sizes} --trips {args.trips} --repeats {args.repeats}`: "
         f"REQ to ROUTER over tcp on the loopback between two processes, the message sent each way; the median of "
         f"{args.trips} round trips, best of {args.repeats} alternated. pyzmq {zmq.pyzmq_version()}, libzmq "
         f"{zmq.zmq_version()}. 1-minute load average before: {load:.2f}.", "", *rows, "",
-        f"With the password and 16 KB each way, the server sleeping before each answer (the client blocked in its "
-        f"receive meanwhile, as the coupler waits for a computing participant): the round trip less the sleep, "
-        f"median of {idle_trips}, best of {args.repeats}. What grows with the sleep is the processes' wake-up "
-        f"from idle, which every blocking exchange between processes pays here.", "", *idle_rows, ""])
+        f"With the password and 16 KB each way, the server sleeping, or computing (sweeps over 64 MB), before each "
+        f"answer, the client blocked in its receive meanwhile, as the coupler waits for a participant: the round "
+        f"trip less the server's time, median of {idle_trips}, best of {args.repeats}. What grows with that time "
+        f"is the processes' wake-up from idle and, computing, their caches refilled: every blocking exchange "
+        f"between processes pays it here.", "", *idle_rows, ""])
     record_result("round_trip", {"date": date, "sizes_kb": sizes, "trips": args.trips, "repeats": args.repeats,
                                  "load_before": load,
                                  "ms": {f"{m}|{s}": best[(m, s)] for m in MECHANISMS for s in sizes},
-                                 "idle_ms": {f"{i:g}": best[("idle", i)] for i in idles}}, summary)
+                                 "idle_ms": {f"{i:g}": best[("idle", i)] for i in idles},
+                                 "computing_ms": {f"{i:g}": best[("computing", i)] for i in idles}}, summary)
     print(summary)
     return 0
 
