@@ -23,6 +23,8 @@ from .progress import Progress
 # what the run loop reads of each participant at every instant it reaches (the probe row, the step log): a service
 # told so beforehand sends it with the advance that reaches the instant (RemoteParticipant.expect_after_advance)
 READ_AT_INSTANTS = ("probe_values", "step_records")
+READ_AT_FRAMES = ("output_fields",)      # and at an output frame: its fields
+READ_AT_CHECKPOINTS = ("get_state",)     # and at a checkpoint: each participant's state
 
 
 def _restore(resume: dict, participants, scheme, out_dir) -> dict:
@@ -137,6 +139,11 @@ class EventClock:
                     return times
         finally:
             self.counts = counts
+
+    def falls_on(self, t: float, index: int = 0) -> bool:
+        """Whether event `index` (0: the output frames) falls on t, the counters left as they are."""
+        dt = self.intervals[index]
+        return abs(round(t / dt) * dt - t) <= 1e-9 * dt
 
     def due(self, t: float) -> list[bool]:
         """Which events fall on t (advancing their counters)."""
@@ -275,9 +282,13 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 # instants up to the next frame or checkpoint in one call: a scheme without coupling asks a
                 # service for many probe rows in one round trip (a coupled one goes instant by instant anyway)
                 plan = clock.plan(checkpoints.due, scheme.instants_per_call)
+                last = plan[-1]
+                ends = last >= end * (1.0 - 1e-12)
+                reads = (READ_AT_INSTANTS + (READ_AT_FRAMES if ends or clock.falls_on(last) else ())
+                         + (READ_AT_CHECKPOINTS if not ends and checkpoints.due(last) else ()))
                 for p in participants:   # a service sends what this loop reads at the instant with the advance
                     if hasattr(p, "expect_after_advance"):
-                        p.expect_after_advance(plan[-1], READ_AT_INSTANTS)
+                        p.expect_after_advance(last, reads)
                 scheme.advance_sampled(plan, reached)
                 log_steps()
                 if t < end * (1.0 - 1e-12) and checkpoints.due(t):

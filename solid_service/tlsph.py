@@ -33,7 +33,9 @@ def deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C):
     is taken here, while the old F and P are still in the arrays, to avoid copying them every step."""
     n = x.shape[0]
     bad = np.full(n, False)
-    work = 0.0
+    # each particle's part of the work, summed in particle order after the loop: a reduction across the threads
+    # would add the threads' partial sums, whose rounding depends on how many there are
+    work_parts = np.zeros(n)
     for a in nb.prange(n):
         f00 = 0.0
         f01 = 0.0
@@ -102,7 +104,11 @@ def deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C):
         P[a, 0, 1] = p01
         P[a, 1, 0] = p10
         P[a, 1, 1] = p11
-        work += 0.5 * vol[a] * ((po00 + p00) * d00 + (po01 + p01) * d01 + (po10 + p10) * d10 + (po11 + p11) * d11)
+        work_parts[a] = 0.5 * vol[a] * ((po00 + p00) * d00 + (po01 + p01) * d01 + (po10 + p10) * d10
+                                        + (po11 + p11) * d11)
+    work = 0.0
+    for a in range(n):
+        work += work_parts[a]
     for a in range(n):
         if bad[a]:
             return a, work

@@ -69,16 +69,20 @@ def test_setters_and_interface_answers_travel_with_the_advances(zmq_info, kind):
     assert riding > 10 and cost["requests"] <= cost["calls"] - riding
 
 
-# what the run loop reads at every instant it reaches: told beforehand, a service sends it with that advance
-READS = {"solid": ["probe_values"], "fluid": ["probe_values", "step_records"]}
+# what the run loop reads at every instant it reaches, and at frames and checkpoints: told beforehand, a service
+# sends it with that advance
+READS = {"solid": ["probe_values", "output_fields", "get_state"],
+         "fluid": ["probe_values", "step_records", "output_fields", "get_state"]}
 
 
 @KINDS
-def test_probe_rows_and_step_records_travel_with_the_advances(zmq_info, kind):
+def test_probe_rows_step_records_frames_and_checkpoints_travel_with_the_advances(zmq_info, kind):
     cost = zmq_info["transport_costs"][kind]
-    reads = sum(cost["by_operation"][op]["calls"] for op in READS[kind])
-    assert reads >= 4
-    # only the reads before the first advance (the probe row at t = 0) cost round trips of their own
+    by = cost["by_operation"]
+    assert by["output_fields"]["calls"] >= 3 and by["get_state"]["calls"] >= 3   # frames, checkpoints after t = 0
+    reads = sum(by[op]["calls"] for op in READS[kind])
+    # only the reads before the first advance (the probe row, frame and checkpoint at t = 0) cost round trips of
+    # their own
     assert cost["requests"] <= cost["calls"] - _riding(cost, kind) - (reads - len(READS[kind]))
 
 

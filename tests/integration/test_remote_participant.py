@@ -77,7 +77,8 @@ def calls(solid_service, plate):
 
         # answers the coupler says it will read once the solid reaches an instant come with the advance that
         # reaches it, once; an advance short of it brings none
-        remote.expect_after_advance(0.0095, ("probe_values", "set_interface_loads", "no_such_operation"))
+        remote.expect_after_advance(0.0095, ("probe_values", "output_fields", "get_state", "set_interface_loads",
+                                             "no_such_operation"))
         before = remote.transport_stats()["requests"]
         local.advance(0.0092)
         remote.advance(0.0092)
@@ -87,6 +88,8 @@ def calls(solid_service, plate):
         local.advance(0.0095)
         remote.advance(0.0095)
         got["expected, at the instant"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
+        got["expected fields, at the instant"] = local.output_fields(), remote.output_fields()   # a frame's
+        got["expected state, at the instant"] = local.get_state(), remote.get_state()            # a checkpoint's
         got["expected, requests at the instant"] = remote.transport_stats()["requests"] - before
         got["expected, read again"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
         got["expected, requests read again"] = remote.transport_stats()["requests"] - before
@@ -184,8 +187,10 @@ def test_remote_still_serves_after_the_participants_error(calls):
 def test_expected_answers_come_with_the_advance_reaching_their_instant(calls):
     assert calls["expected, requests before the instant"] == 2       # its advance and its probe read
     _assert_same(*calls["expected, before the instant"])
-    assert calls["expected, requests at the instant"] == 1           # the advance alone
+    assert calls["expected, requests at the instant"] == 1           # the advance alone, with the three answers
     _assert_same(*calls["expected, at the instant"])
+    _assert_same(*calls["expected fields, at the instant"])
+    _assert_same(*calls["expected state, at the instant"])
     assert calls["expected, requests read again"] == 2               # given once: read again, asked again
     _assert_same(*calls["expected, read again"])
 
