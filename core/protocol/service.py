@@ -58,6 +58,8 @@ MAX_WAITING = 8                # requests queued per connection for the particip
 # the solid service starts its sub-cycles take a core from it, and the other way round. Short enough to sleep
 # between coupling calls, long enough to bridge a solver's back-to-back parallel loops. Measured on the
 # default gate over 0.08 s, one run each: 2 000 spins 147 s, 20 000 123 s, 100 000 139 s, the default 134 s.
+# It matters where the kernels run on OpenMP (a user's NUMBA_THREADING_LAYER=omp, or no tbb wheel): on TBB, which
+# sphfsi/__init__.py selects where it can, libgomp is not used.
 SERVICE_SPINCOUNT = "20000"
 _ALL_OPERATIONS = ", ".join(dict.fromkeys(wire.CONTROL_OPERATIONS + tuple(OPERATIONS)))
 
