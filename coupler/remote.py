@@ -438,19 +438,27 @@ class RemoteParticipant:
     def advance_sampled(self, times) -> tuple[list, Exception | None]:
         """Advance through `times`, the probe values read at each, in batches of SAMPLED_PER_BATCH instants (one
         round trip each instead of two per instant): ([(steps, values)] of the instants reached, the
-        ParticipantFailure that stopped it or None). Anything but a participant failure is raised."""
+        ParticipantFailure that stopped it or None). Anything but a participant failure is raised. The last batch
+        also brings what the coupler said it will read at the last instant (expect_after_advance), but the probe
+        values, which come with every instant."""
         done = []
         times = [float(t) for t in times]
+        expected = [q for q in self._expected_at(times[-1]) if q != "probe_values"] if times else []
         while len(done) < len(times):
             self._answers.clear()
             first = len(self._pending)   # held-back setters go first, in the first batch
-            room = max(1, min(SAMPLED_PER_BATCH, (wire.MAX_BATCH_ITEMS - first) // 2))
+            room = max(1, min(SAMPLED_PER_BATCH, (wire.MAX_BATCH_ITEMS - first - len(expected)) // 2))
             chunk = times[len(done):len(done) + room]
+            fetched = expected if len(done) + len(chunk) == len(times) else []
             items = self._pending + [item for t in chunk for item in (["advance", [t]], ["probe_values", []])]
+            items += [[q, []] for q in fetched]
             self._pending = []
-            results, error = self._send_batch(items, first, "long")
-            answers = [r[0] for r in results[first:]]
+            results, error = self._send_batch(items, first, "long", kept=len(fetched))
+            sampled = results[first:first + 2 * len(chunk)]
+            answers = [r[0] for r in sampled]
             done += [(answers[k], answers[k + 1]) for k in range(0, len(answers) - 1, 2)]
+            for q, (value, b) in zip(fetched, results[first + 2 * len(chunk):]):
+                self._answers[q] = [value, float(b)]
             if error is not None:
                 try:
                     raise_error(error, self.who, self.endpoint, "advance")

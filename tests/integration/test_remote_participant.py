@@ -94,6 +94,17 @@ def calls(solid_service, plate):
         got["expected, read again"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
         got["expected, requests read again"] = remote.transport_stats()["requests"] - before
 
+        # a sampled advance (a scene without coupling) brings them with its last batch; the probe values come
+        # with every instant anyway
+        remote.expect_after_advance(0.0098, ("probe_values", "output_fields"))
+        before = remote.transport_stats()["requests"]
+        local_rows = [(local.advance(t), local.probe_values()) for t in (0.0097, 0.0098)]
+        sampled, failure = remote.advance_sampled([0.0097, 0.0098])
+        got["sampled, fields"] = local.output_fields(), remote.output_fields()
+        got["sampled, requests"] = remote.transport_stats()["requests"] - before
+        got["sampled, rows"] = local_rows, [tuple(row) for row in sampled]
+        got["sampled, failure"] = failure
+
         # ValueError in the participant -> bad input; the held-back setter is reported by the request it went with
         remote.set_interface_loads(np.ones((n + 3, 2)))
         try:
@@ -211,3 +222,10 @@ def test_coupler_of_another_protocol_version_gets_one_clear_error(solid_service,
 def test_wrong_kind_is_refused(solid_service, plate):
     with pytest.raises(RemoteError, match="serves a 'solid' participant, expected 'fluid'"):
         RemoteParticipant(solid_service.endpoint, "fluid", plate[1], PLATE, timeout=10, secure=solid_service.secure)
+
+
+def test_a_sampled_advance_brings_the_expected_answers_with_its_last_batch(calls):
+    assert calls["sampled, failure"] is None
+    _assert_same(*calls["sampled, rows"])
+    _assert_same(*calls["sampled, fields"])
+    assert calls["sampled, requests"] == 1     # the two instants and the frame's fields in one round trip
