@@ -498,8 +498,9 @@ class RemoteParticipant:
         """The coupler will read `ops` (of those the participant offers and that change nothing: probe_values,
         step_records, and at frames and checkpoints output_fields and get_state) once the participant has reached
         time `t`: they come back in the reply of the advance that reaches it, instead of a round trip each (the
-        run loop's probe row and step log at every instant, about a fifth of a coupled run's requests). What the participant is asked, and in which order, does not change: each answer is what
-        the call made right after that advance gives, and is given once (step_records drains what it answers); a
+        run loop's probe row and step log at every instant, about a fifth of a coupled run's requests). What the
+        participant is asked, and in which order, does not change: each answer is what the call made right after
+        that advance gives, and is given once (step_records drains what it answers); a
         state change before the read discards it, and the next advance to `t` brings it again (an implicit
         window's iterations)."""
         ops = tuple(op for op in ops if op in self.capabilities and OPERATIONS[op].answer != "nothing"

@@ -34,7 +34,8 @@ def deformation_and_stress(x, vol, offsets, nbrs, G, lam, mu, F, sigma, P, C):
     n = x.shape[0]
     bad = np.full(n, False)
     # each particle's part of the work, summed in particle order after the loop: a reduction across the threads
-    # would add the threads' partial sums, whose rounding depends on how many there are
+    # adds partial sums whose rounding depends on how the loop was split among them (TBB steals work, so the split
+    # changes from run to run)
     work_parts = np.zeros(n)
     for a in nb.prange(n):
         f00 = 0.0

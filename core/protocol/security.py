@@ -6,7 +6,8 @@ credentials; a client without them completes no handshake: it gets no answer and
   password authenticates the connection and the traffic then goes unencrypted. Only root can read loopback
   traffic, and root can read the processes' memory too, so encryption there protected nothing more, while it
   cost most of a large message's round trip (benchmarks/round_trip.py: 66 KB each way 0.35 ms with CurveZMQ
-  against 0.14 ms with the password, 264 KB 1.02 against 0.22 ms). The password reaches the child in its environment (PASSWORD_ENV), as the keys did;
+  against 0.14 ms with the password, 264 KB 1.02 against 0.22 ms). The password reaches the child in its
+  environment (PASSWORD_ENV), as the keys did;
 - CurveZMQ (every message authenticated and encrypted) for services started by hand, which may be on other
   hosts: a server key pair and a set of allowed client public keys. `sphfsi keys generate DIR` writes
   server.key / server.key_secret and client.key / client.key_secret (zmq.auth's certificate files); `serve

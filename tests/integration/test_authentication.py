@@ -52,7 +52,7 @@ def _foreign_requests(endpoint: str, mechanism: str) -> list:
         sock = ctx.socket(zmq.REQ)
         sock.setsockopt(zmq.LINGER, 0)
         if mechanism == "plain":
-            sock.plain_username, sock.plain_password = b"sphfsi-coupler", b"guessed-password-0123456789"
+            sock.plain_username, sock.plain_password = security.PLAIN_USER, b"guessed-password-0123456789"
         if mechanism == "curve":
             public, secret = zmq.curve_keypair()
             server_public, _ = zmq.curve_keypair()   # it does not know the service's key either
