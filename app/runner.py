@@ -220,7 +220,8 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
     t = 0.0 if resume is None else float(resume["time"])
     progress = Progress(end, case.output.progress_interval, quiet, start_time=t)
     meta = {"source": source, "participants": infos, "coupling": scheme.name, "transport": transport,
-            "solid": solid, "models": built_models(participants, infos, scheme), "threads": kernel_threads(participants)}
+            "solid": solid, "models": built_models(participants, infos, scheme),
+            "threads": kernel_threads(participants)}
     position = None if resume is None else {**resume["output"], "time": t, "checkpoint": resume["sequence"],
                                             **{k: resume[k] for k in ("restart", "after") if k in resume}}
     checkpoints = Checkpoints(out_dir, raw, case.checkpoint_interval, participants, scheme, vias(case, solid),

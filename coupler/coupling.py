@@ -116,7 +116,8 @@ class Uncoupled(_Sampling):
                 times = times[:len(results)]   # the others need not go past it
                 break
         for k, t in enumerate(times[:min(len(r) for r in done)]):
-            reached(t, sum(sum(r[k][0].values()) for r in done), [v for r in done for v in r[k][1]] + self.probe_values())
+            row = [v for r in done for v in r[k][1]] + self.probe_values()
+            reached(t, sum(sum(r[k][0].values()) for r in done), row)
         if failure is not None:
             raise failure
 

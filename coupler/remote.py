@@ -34,7 +34,8 @@ Timeouts: `timeout` [s] bounds every request except initialise and advance; init
 (None: no limit), advance `advance_timeout` (None: ADVANCE_TIMEOUT_FACTOR times the slowest advance so far, at
 least ADVANCE_TIMEOUT_FLOOR). Any wait ends as soon as the connection drops, the service process exits (when
 `process` is given) or the service stops answering heartbeats for two intervals (code "unresponsive"; a thread
-of this client sends them every quarter of `heartbeat_interval`, coupler/heartbeat.py; None: no heartbeats). After a timeout the socket is closed with linger 0 and recreated, so the next request starts clean.
+of this client sends them every quarter of `heartbeat_interval`, coupler/heartbeat.py; None: no heartbeats).
+After a timeout the socket is closed with linger 0 and recreated, so the next request starts clean.
 
 Not thread-safe: one RemoteParticipant per thread.
 """

@@ -129,3 +129,28 @@ def test_an_instability_above_the_safe_courant_number_names_it_and_the_remedy():
     with pytest.raises(Exception, match=r"solid.cfl = 0.5 times the stable one, above 0.35.*lower solid.cfl"):
         solver._raise(1, 0)
     assert SolidSolver.SAFE_CFL == 0.35
+
+
+def test_stress_work_is_the_same_to_the_bit_on_one_and_two_threads():
+    # the work is a sum over the particles; a reduction across threads would round with the loop's split among
+    # them (which TBB's work stealing varies), and the checkpoints of one run would differ between transports
+    import numba
+    from sphfsi.solid_service.tlsph import deformation_and_stress
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs two numba threads")
+    s = block_solver(nx=80, ny=40, dx=0.0025)
+    rng = np.random.default_rng(7)
+    m = s.model
+    x_new = s.p.X + 1e-4 * rng.standard_normal(s.p.X.shape) + 0.01 * np.sin(40 * s.p.X[:, :1]) * [0.0, 1.0]
+    works = []
+    for threads in (1, 2, 2, 2):
+        F, sigma, P, C = s.F.copy(), s.sigma.copy(), s.P.copy(), s.C.copy()
+        numba.set_num_threads(threads)
+        try:
+            bad, work = deformation_and_stress(x_new, s.p.vol, s.offsets, s.nbrs, s.G, m.lam, m.mu, F, sigma, P, C)
+        finally:
+            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        assert bad == -1
+        works.append(work)
+    assert works[0] != 0.0
+    assert works[1:] == [works[0]] * 3, works
