@@ -20,11 +20,8 @@ Appends to benchmarks/results/service_compute.jsonl and rewrites benchmarks/resu
 import argparse
 import os
 import time
-from pathlib import Path
 
 os.environ["SPHFSI_THREADS"] = "2"   # before the package decides its threads; launched services inherit it
-
-ROOT = Path(__file__).resolve().parents[1]
 
 import sphfsi  # noqa: E402,F401  (limits BLAS threads before numpy loads)
 import numpy as np  # noqa: E402
@@ -137,7 +134,7 @@ def main():
                for k in ("fluid", "solid")],
              "",
              f"Whole runs of the gate to {args.end_time:g} s, {args.repeats} repeats, each participant's own time "
-             "(run.json), the ratio within each back-to-back pair:", "",
+             "(run.json), the ratio of the two runs named, within each repeat (its four runs alternated):", "",
              "| pair | fluid | solid |", "|---|---|---|"]
     for label in ("inprocess / inprocess", "zmq / zmq", "zmq / inprocess"):
         lines.append(f"| {label} | {ratios(spread['fluid'][label])} | {ratios(spread['solid'][label])} |")
