@@ -140,16 +140,21 @@ class EventClock:
         finally:
             self.counts = counts
 
+    @staticmethod
+    def _is_instant(t: float, k: int, dt: float) -> bool:
+        """Whether t is the k-th instant of interval dt (to a billionth of the interval: t comes from sums)."""
+        return abs(k * dt - t) <= 1e-9 * dt
+
     def falls_on(self, t: float, index: int = 0) -> bool:
         """Whether event `index` (0: the output frames) falls on t, the counters left as they are."""
         dt = self.intervals[index]
-        return abs(round(t / dt) * dt - t) <= 1e-9 * dt
+        return self._is_instant(t, round(t / dt), dt)
 
     def due(self, t: float) -> list[bool]:
         """Which events fall on t (advancing their counters)."""
         hits = []
         for i, dt in enumerate(self.intervals):
-            hit = abs(self.counts[i] * dt - t) <= 1e-9 * dt
+            hit = self._is_instant(t, self.counts[i], dt)
             if hit:
                 self.counts[i] += 1
             hits.append(hit)
