@@ -339,5 +339,5 @@ def assert_probes_close(run, column: str, reference, tolerance: float, **options
 
 
 __all__ = ["service", "solid_service", "fluid_service", "ServiceClient", "ServiceError", "ParticipantFailure",
-           "GivenLoads", "PrescribedMotion", "interface_positions", "drive_solid", "drive_fluid", "Trace", "compare_probes", "assert_probes_close",
-           "ProbeComparison"]
+           "GivenLoads", "PrescribedMotion", "interface_positions", "drive_solid", "drive_fluid", "Trace",
+           "compare_probes", "assert_probes_close", "ProbeComparison"]

@@ -6,13 +6,14 @@ own run.json (transport_costs: per participant the requests, their round trips a
 Each case runs as a user runs it (`sphfsi run CASE --transport zmq --quiet`, services launched on the loopback
 with a password of the launch's), over its whole run or, for the longer ones, its first `end_time` seconds
 below (the transport's cost per request does not grow with the run; its share is smallest where the steps are
-dearest); `--whole` runs every case to its own end time (the gate's two to three minutes), the main job as `make
-demo` runs it, into transport_share_whole.md. The transport's cost is the
-round trips less the services' busy time: encoding, the sockets, the threads waking; its share is that over
-run.json's wall_time (the run loop; the services' start-up is reported beside it, not in it). The main job
-(the gate at dx = 2.5 mm, `make demo`) is measured beside the shipped files.
+dearest); `--whole` runs every case to its own end time (the gate's two to three minutes), the main job as
+`make demo` runs it. The transport's cost is the round trips less the services' busy time: encoding, the
+sockets, the threads waking; its share is that over run.json's wall_time (the run loop; the services' start-up
+is reported beside it, not in it). The main job (the gate at dx = 2.5 mm, `make demo`) is measured beside the
+shipped files.
 
-Writes benchmarks/results/transport_share.md (and appends to transport_share.jsonl).
+Writes benchmarks/results/transport_share.md, or transport_share_whole.md with `--whole` (and appends to the
+.jsonl of the same name).
 """
 import argparse
 import json

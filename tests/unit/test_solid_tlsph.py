@@ -135,8 +135,9 @@ def test_stress_work_is_the_same_to_the_bit_on_one_and_two_threads():
     # the work is a sum over the particles; a reduction across threads would round with the loop's split among
     # them (which TBB's work stealing varies), and the checkpoints of one run would differ between transports
     import numba
+    from sphfsi.core.threads import kernel_threads
     from sphfsi.solid_service.tlsph import deformation_and_stress
-    if numba.config.NUMBA_NUM_THREADS < 2:
+    if numba.get_num_threads() < 2:
         pytest.skip("needs two numba threads")
     s = block_solver(nx=80, ny=40, dx=0.0025)
     rng = np.random.default_rng(7)
@@ -145,11 +146,8 @@ def test_stress_work_is_the_same_to_the_bit_on_one_and_two_threads():
     works = []
     for threads in (1, 2, 2, 2):
         F, sigma, P, C = s.F.copy(), s.sigma.copy(), s.P.copy(), s.C.copy()
-        numba.set_num_threads(threads)
-        try:
+        with kernel_threads(threads):
             bad, work = deformation_and_stress(x_new, s.p.vol, s.offsets, s.nbrs, s.G, m.lam, m.mu, F, sigma, P, C)
-        finally:
-            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
         assert bad == -1
         works.append(work)
     assert works[0] != 0.0
