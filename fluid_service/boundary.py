@@ -117,18 +117,24 @@ def block_normals(pos, lo, hi):
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def wetted(pos_w, pos_f, offsets, nbrs, up, tolerance):
-    """1.0 for boundary particles that some fluid neighbour (their CSR lists into the fluid) reaches at or above
-    their own height along the unit vector `up` (less `tolerance`), 0.0 for the others."""
+def wetted(pos_w, vol_w, pos_f, offsets, nbrs, up):
+    """How far each boundary particle is wetted, from 0 (dry) to 1: 1 + H / s clipped to [0, 1], H the height of
+    its highest fluid neighbour (its CSR lists into the fluid) above it along the unit vector `up`, s = sqrt(V_w)
+    its spacing. A wall particle level with the waterline or below it is wetted (1), one a spacing above the
+    highest water next to it is dry (0), and in between the weight follows the water continuously: a yes-or-no test flips as
+    the surface particles next to a wall move by round-off, and div r, the classes and the shift with it."""
     n = offsets.shape[0] - 1
     out = np.zeros(n)
     for a in nb.prange(n):
+        if offsets[a + 1] == offsets[a]:
+            continue
+        highest = -np.inf
         for k in range(offsets[a], offsets[a + 1]):
             f = nbrs[k]
             height = (pos_f[f, 0] - pos_w[a, 0]) * up[0] + (pos_f[f, 1] - pos_w[a, 1]) * up[1]
-            if height >= -tolerance:
-                out[a] = 1.0
-                break
+            if height > highest:
+                highest = height
+        out[a] = min(1.0, max(0.0, 1.0 + highest / math.sqrt(vol_w[a])))
     return out
 
 

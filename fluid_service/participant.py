@@ -56,7 +56,7 @@ class FluidProbes:
 
 STATE_FORMAT = "sphfsi-fluid-state-1"
 # the solver's per-particle arrays: particles leaving the domain may have been removed since
-PER_PARTICLE = ("x", "v", "vol", "p", "cls", "_acc_prev")
+PER_PARTICLE = ("x", "v", "vol", "p", "cls", "_acc_prev", "_leftover")
 
 
 # fluid particles of the solver's copy that loads the compiled kernels at start-up (FluidParticipant._load_kernels)

@@ -178,7 +178,7 @@ def _sort_row(indices, data, lo, hi):
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
+def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, L, consistent):
     n = pos_a.shape[0]
     sets = len(offsets)
     set_start = np.zeros(sets, dtype=np.int64)   # each source set's first column
@@ -199,6 +199,20 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
     for a in nb.prange(n):
         xa = pos_a[a, 0]
         ya = pos_a[a, 1]
+        # the consistent rows: m_a = sum_b k_ab r_ab, the first moment of the weights, which a linear field
+        # P = P_a + (r - r_a) . G turns into the row's error m_a . G (zero only where the support is symmetric)
+        mx = 0.0
+        my = 0.0
+        if consistent:
+            for k in range(sets):
+                off, nb_k, grad_k, pos_k, vol_k = offsets[k], nbrs[k], grad[k], pos_s[k], vol_s[k]
+                for j in range(off[a], off[a + 1]):
+                    b = nb_k[j]
+                    dx = xa - pos_k[b, 0]
+                    dy = ya - pos_k[b, 1]
+                    value = 2.0 * vol_k[b] * (dx * grad_k[j, 0] + dy * grad_k[j, 1]) / (dx * dx + dy * dy + eta2)
+                    mx -= value * dx
+                    my -= value * dy
         m = indptr[a]
         total = 0.0
         for k in range(sets):
@@ -207,7 +221,13 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
                 b = nb_k[j]
                 dx = xa - pos_k[b, 0]
                 dy = ya - pos_k[b, 1]
-                value = 2.0 * vol_k[b] * (dx * grad_k[j, 0] + dy * grad_k[j, 1]) / (dx * dx + dy * dy + eta2)
+                gx = grad_k[j, 0]
+                gy = grad_k[j, 1]
+                value = 2.0 * vol_k[b] * (dx * gx + dy * gy) / (dx * dx + dy * dy + eta2)
+                if consistent:   # less m_a . (V_b L_a gradW_ab), the pair's part of m_a . (corrected grad P)_a
+                    cx = L[a, 0, 0] * gx + L[a, 0, 1] * gy
+                    cy = L[a, 1, 0] * gx + L[a, 1, 1] * gy
+                    value -= vol_k[b] * (mx * cx + my * cy)
                 total += value
                 indices[m] = set_start[k] + b
                 data[m] = value * alpha[a]
@@ -222,7 +242,7 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
     return indptr, indices, data, diagonal, at
 
 
-def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
+def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, correction=None):
     """The query set's rows of the PPE matrix as CSR, straight from its neighbour lists into K source sets: the
     entries matrix_triplets and csr_from_triplets give those rows, to the bit (the same values, the diagonal
     summed in the same order, each row by ascending column), in one pass and without the triplets.
@@ -231,14 +251,28 @@ def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h):
     particles, neighbour indices and pair gradients, its positions and volumes); set k's columns follow set
     k - 1's. The sets are read where they are (the fluid step's concatenating them cost 0.3 ms a step at the
     dam break: 1.6 MB copied).
+
+    correction: None for Eq. 12 as written, or the query particles' kernel-gradient corrections L_a (n, 2, 2)
+    for the consistent rows: each row less m_a . (grad P)_a, m_a = sum_b k_ab r_ab and (grad P)_a the corrected
+    gradient sum_b V_b (P_b - P_a) L_a gradW_ab, i.e. the pair weights k_ab + V_b m_a . L_a gradW_ab. A row is
+    then exact (zero) for every linear field whatever its support, where Eq. 12's is only where the support is
+    symmetric: next to a free surface Eq. 12 takes the hydrostatic field for a curved one, and its solution
+    accelerates the surface rows (docs/method-notes.md, "Consistent Laplacian"). Same stencil; in a full,
+    symmetric support m_a vanishes and the row is Eq. 12's.
+
     Returns (indptr, indices, data, diagonal, where each row's diagonal entry is). The diagonal is minus the sum
     of the row's unweighted entries, 0 for a row without neighbours (the caller gives those the mean, as
     matrix_triplets does); the off-diagonal entries carry the row's alpha."""
     def each(arrays, dtype):   # one array type per tuple, so that the compiled loop may index it by set
         return tuple(np.ascontiguousarray(a, dtype=dtype) for a in arrays)
-    return _laplacian_rows(np.ascontiguousarray(pos_a, dtype=np.float64), np.ascontiguousarray(alpha, dtype=np.float64),
+    pos_a = np.ascontiguousarray(pos_a, dtype=np.float64)
+    consistent = correction is not None
+    L = np.ascontiguousarray(correction, dtype=np.float64) if consistent else np.zeros((1, 2, 2))
+    if consistent and L.shape != (len(pos_a), 2, 2):
+        raise ValueError(f"correction has shape {L.shape}, the query set has {len(pos_a)} particles")
+    return _laplacian_rows(pos_a, np.ascontiguousarray(alpha, dtype=np.float64),
                            each(offsets, np.int64), each(nbrs, np.int64), each(grad, np.float64),
-                           each(pos_s, np.float64), each(vol_s, np.float64), float(h))
+                           each(pos_s, np.float64), each(vol_s, np.float64), float(h), L, consistent)
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)

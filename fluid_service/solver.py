@@ -50,10 +50,17 @@ class FluidModel:
     viscous_number: float = 0.125     # dt <= viscous_number h^2 / nu
     force_number: float = 0.25        # dt <= force_number sqrt(h / |f|)
     pressure_gradient: str = "difference"   # "difference" (corrected Eq. 7 form) or "symmetric" (Eq. 8)
+    laplacian: str = "standard"       # PPE rows: "standard" (Eq. 12) or "consistent" (exact for linear fields)
+    # the last projection's leftover divergence is removed over tau = divergence_relaxation h / U (U the larger of
+    # the fastest fluid speed and speed_scale) instead of within the step; 0: within each step (Eq. 17 as written)
+    divergence_relaxation: float = 0.0
     kernel_correction: bool = True    # Eq. 13-14 on the divergence and gradients
     surface_pressure: str = "zero"     # "zero" (Eq. 20-21: P = 0 at the particle) or "half_spacing"
     near_surface_factor: float = 2.0  # near-surface particles lie within this many h of a free-surface one
     wet_surface_detection: bool = True   # only boundary particles the fluid reaches count in div r (see step)
+    # the dry wall above the waterline in the particle classes, surface normals and shift ("included"), or only
+    # the wetted walls, as div r in the PPE sees them ("excluded")
+    dry_wall: str = "included"
     wall_no_slip: bool = True         # viscous wall velocity 2 u_w - <u_f> (no slip) or <u_f> (free slip)
     speed_scale: float = 0.0          # [m/s] of the scene (sqrt(2 g H), prescribed wall speeds); 0: none
     speed_limit: float = 5.0          # a fluid speed above speed_limit * max(speed_scale, moving sets' speed) stops
@@ -97,6 +104,8 @@ class FluidSolver:
         self.history = []   # per-step records (drained by whoever logs them)
         self._acc_max = math.hypot(*model.gravity)
         self._acc_prev = np.zeros_like(self.v)
+        # the divergence the last projection left in its velocity (at its own positions), for the relaxed source
+        self._leftover = np.zeros(len(self.x))
 
     # ------------------------------------------------------------------ time step
     def time_step(self) -> float:
@@ -270,9 +279,13 @@ class FluidSolver:
         u_star_s = [u_star] + [shepard_average(om, u_star, *lists) for om, lists in zip(omega, bf)]
         for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, u_star_s):
             op.divergence(xs, u_star, L, x_b, u_b, vol_b, offsets, nbrs, grad, div_u)
-        A, rhs, diag = self._assemble(xs, u_star, alpha, div_u, S, bf, omega, dt)
+        source = div_u
+        keep = self._kept_leftover(dt)
+        if keep > 0.0:
+            source = div_u - keep * self._leftover
+        A, rhs, diag = self._assemble(xs, u_star, alpha, source, S, bf, omega, dt, L)
         if self.model.surface_pressure == "half_spacing":
-            rhs[:nf] += (1.0 - alpha) * diag * self._surface_pressure(S)
+            rhs[:nf] += (1.0 - alpha) * diag * self._surface_pressure(S, wet)
         A, rhs, anchored = self._anchor(A, rhs, div_r)
         x0 = np.concatenate([self.p] + [b.p for b in B])
         P, info = self.ppe.solve(A, rhs, x0, anchored=True)
@@ -285,6 +298,11 @@ class FluidSolver:
         # projection (Eq. 18) and move (Eq. 19)
         grad_p = self._pressure_gradient(S, p_f, L)
         v_new = u_star - dt * grad_p / rho
+        if m.divergence_relaxation > 0.0:
+            self._leftover = np.zeros(nf)
+            v_new_s = [v_new] + [shepard_average(om, v_new, *lists) for om, lists in zip(omega, bf)]
+            for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
+                op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
         x_new = self.x + 0.5 * dt * (self.v + v_new)
         for b, lists in zip(B, bf):
             b.force = pressure_forces(b.x, b.p, b.vol, xs, p_f, self.vol, *lists, h)
@@ -313,6 +331,18 @@ class FluidSolver:
         return self.last
 
     # ------------------------------------------------------------------ pieces of the step
+    def _kept_leftover(self, dt: float) -> float:
+        """The fraction of the last projection's leftover divergence this step's source holds back: 1 - dt / tau,
+        tau = divergence_relaxation h / U, so that the leftover decays as exp(-t / tau) whatever the step, where
+        Eq. 17's source (fraction 0) removes it within each step and so puts leftover / dt into the pressure."""
+        m = self.model
+        if m.divergence_relaxation <= 0.0:
+            return 0.0
+        speed = max(m.speed_scale, largest_norm(self.v) if len(self.v) else 0.0)
+        if speed <= 0.0:
+            return 0.0
+        return max(0.0, 1.0 - dt * speed / (m.divergence_relaxation * m.h))
+
     def _sources(self, x, ff, fb, grads=None):
         """The source sets of the fluid particles at positions x: (positions, volumes, offsets, nbrs, pair
         gradients) of the fluid itself (lists ff), then of each boundary set (lists fb), in that order, which is
@@ -324,23 +354,27 @@ class FluidSolver:
         return [(x_b, vol_b, *lists, g) for (x_b, vol_b, lists), g in zip(sets, grads)]
 
     def _wet(self, b: BoundarySet, xs, lists):
-        """1 for boundary particles that some fluid neighbour reaches at or above their own height (against
-        gravity), 0 for the dry wall above the waterline. The dry wall would fill the kernel of the surface
-        particles next to it, so that div r takes them for interior particles with a PPE row of their own."""
+        """How far each boundary particle is wetted (boundary.wetted): 1 where some fluid neighbour reaches its
+        height (against gravity), 0 for the dry wall a spacing above the waterline, continuous in between. The
+        dry wall would fill the kernel of the surface particles next to it, so that div r takes them for interior
+        particles with a PPE row of their own."""
         g = np.asarray(self.model.gravity, dtype=np.float64)
         gn = np.linalg.norm(g)
         if gn == 0.0:
             return np.ones(len(b))
-        return wetted(b.x, xs, *lists, -g / gn, 1e-9 * self.model.h)
+        return wetted(b.x, b.vol, xs, *lists, -g / gn)
 
-    def _surface_pressure(self, S):
+    def _surface_pressure(self, S, volumes):
         """Pressure a free-surface particle carries when the P = 0 condition is placed on the surface itself,
         half a spacing outside the particle centre along its normal n: P_s = rho max(0, (g - a) . (-n)) dx / 2,
-        a the particle's acceleration of the previous step (a freely falling surface gets 0)."""
+        a the particle's acceleration of the previous step (a freely falling surface gets 0). The normal is the
+        one div r sees (`volumes`: the fluid's and the wetted walls'): with the dry wall above the waterline in
+        it, the normal of the particle at a side wall tilts away from the wall, its pressure is cos(tilt) too low
+        (3.4 % in the tank at dx = 0.02 m) and the corner is pulled up the wall."""
         m = self.model
         xs = S[0][0]
         gpsi = np.zeros((len(xs), 2))
-        for x_b, vol_b, offsets, nbrs, grad in _each(S):
+        for x_b, _, offsets, nbrs, grad, vol_b in _each(S, volumes):
             op.kernel_gradient_sum(xs, x_b, vol_b, offsets, nbrs, grad, gpsi)
         n = surface_normals(gpsi)
         g_eff = np.asarray(m.gravity, dtype=np.float64) - self._acc_prev
@@ -364,7 +398,7 @@ class FluidSolver:
         L, _ = op.invert_moments(M)
         return L
 
-    def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt):
+    def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt, L=None):
         """The PPE matrix (CSR, rows by ascending column), its right-hand side and the diagonal of its fluid rows:
         the fluid rows of Eq. 12 weighted by alpha (Eq. 20-21), then each boundary set's rows. Built row by row
         from the pair lists, the matrix that ppe.matrix_triplets and csr_from_triplets make of the same pairs
@@ -375,7 +409,8 @@ class FluidSolver:
         n = nf + sum(len(b) for b in B)
         indptr, indices, data, diag, at = laplacian_rows(
             xs, alpha, [offsets for _, _, offsets, _, _ in S], [nbrs for _, _, _, nbrs, _ in S], [g for *_, g in S],
-            [x_b for x_b, *_ in S], [vol_b for _, vol_b, *_ in S], m.h)
+            [x_b for x_b, *_ in S], [vol_b for _, vol_b, *_ in S], m.h,
+            correction=L if m.laplacian == "consistent" else None)
         empty = diag <= 0.0
         if empty.any():   # a particle without neighbours: the mean diagonal, its B = 0 makes its pressure 0
             diag[empty] = diag[~empty].mean() if (~empty).any() else 1.0
@@ -465,23 +500,27 @@ class FluidSolver:
                        for x_b, lists in zip([x] + [b.x for b in self.boundaries], [ff] + fb)]
             values = [w for w, _ in kernels]
             S = self._sources(x, ff, fb, grads=[g for _, g in kernels])
+        # the volumes the classes, the normals and the shift see: with dry_wall = "excluded" the fluid's and the
+        # wetted walls' (as div r in the PPE), with "included" every wall particle's
+        if self.model.dry_wall == "excluded":
+            seen = [self.vol] + [b.vol * self._wet(b, x, reversed_lists(*lists, x, radius, len(b)))
+                                 for b, lists in zip(self.boundaries, fb)]
+        else:
+            seen = [self.vol] + [b.vol for b in self.boundaries]
         div_r = np.zeros(nf)
         gpsi = np.zeros((nf, 2))
         nn = np.zeros(nf, dtype=np.int64)
-        for x_b, vol_b, offsets, nbrs, grad in _each(S):
+        for x_b, _, offsets, nbrs, grad, vol_b in _each(S, seen):
             op.position_divergence(x, x_b, vol_b, offsets, nbrs, grad, div_r)
             op.kernel_gradient_sum(x, x_b, vol_b, offsets, nbrs, grad, gpsi)
             nn = nn + np.diff(offsets)
-        # the classes see the whole wall, dry part included: with the wet part only, the surface particles at a
-        # side wall take a normal tilted towards the wall and their tangential shifts push them along it
-        # (largest speed in the tank 0.013 instead of 0.0016 sqrt(gH) at 1 s)
         near = self.model.near_surface_factor * h
         cls, normal = classify(div_r, nn, x, surface_normals(gpsi), near, lists=ff if near <= radius else None)
         self.cls = cls
         if self.shifting is None:
             return x, v, p, 0
         rbar = np.zeros((nf, 2))
-        for x_b, vol_b, offsets, nbrs, _, wab in _each(S, values):
+        for x_b, _, offsets, nbrs, _, wab, vol_b in _each(S, values, seen):
             op.mean_relative_position(x, x_b, vol_b, offsets, nbrs, wab, rbar)
         travel = dt * largest_norm(v)   # the fastest particle's step
         dr = self.shifting.displacement(rbar, nn, cls, normal, h, travel)
@@ -521,3 +560,4 @@ class FluidSolver:
         self.x, self.v, self.vol = self.x[keep], self.v[keep], self.vol[keep]
         self.p, self.cls = self.p[keep], self.cls[keep]
         self._acc_prev = self._acc_prev[keep]
+        self._leftover = self._leftover[keep]

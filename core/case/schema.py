@@ -227,6 +227,16 @@ class Fluid(Strict):
     near_surface_radius: Annotated[float, Field(ge=1.0, le=2.0)] = 2.0
     kernel_correction: bool = True  # Eq. 13-14
     pressure_gradient: Literal["difference", "symmetric"] = "difference"
+    # PPE rows: Eq. 12 as written, or less their error on linear fields (exact for a hydrostatic field next to a
+    # free surface, where Eq. 12's truncated rows are not; docs/method-notes.md, "Consistent Laplacian")
+    laplacian: Literal["standard", "consistent"] = "standard"
+    # the last projection's leftover divergence removed over tau = divergence_relaxation h / U (U the larger of the
+    # fastest fluid speed and the scene's speed scale) rather than within each step, where it would put
+    # leftover / dt into the pressure; 0: within each step (Eq. 17 as written; docs/method-notes.md)
+    divergence_relaxation: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
+    # the dry wall above the waterline in the particle classes, surface normals and shift, or only the wetted
+    # walls (as the PPE's div r sees them): with it, the shift pushes the water at a side wall away from it
+    dry_wall: Literal["included", "excluded"] = "included"
     # P = 0 at the free-surface particles (Eq. 20-21 as written) or on the surface half a spacing outside them
     surface_pressure: Literal["zero", "half_spacing"] = "half_spacing"
     wall_slip: Literal["no_slip", "free_slip"] = "no_slip"
