@@ -6,6 +6,7 @@ import numba
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
+from sphfsi.core.energy import EnergyAccount, EnergyGrowth, split
 from sphfsi.core.output import RunWriter, StepLog
 from sphfsi.core.protocol.contract import ParticipantFailure
 from sphfsi.core.threads import thread_governor
@@ -220,7 +221,16 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
     before = {"steps": 0, "clock": None, "wall_time": 0.0, "warnings": 0}
     if resume is not None:
         before = _restore(resume, participants, scheme, out_dir)
-    columns = scheme.row_columns()
+    row_columns = scheme.row_columns()
+    # the energy account rides with the probe row (core/energy.py) and goes to steps_energy.csv, not probes.csv
+    plain, energetic = split(row_columns)
+    columns = [row_columns[i] for i in plain]
+    account = None
+    if energetic:
+        account = EnergyAccount([row_columns[i] for i in energetic],
+                                sum(float(info.get("energy_scale", 0.0)) for info in infos), case.case.energy_tolerance)
+        if before.get("energy"):
+            account.set_state(before["energy"])
     end = case.case.end_time
     t = 0.0 if resume is None else float(resume["time"])
     progress = Progress(end, case.output.progress_interval, quiet, start_time=t)
@@ -232,17 +242,31 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
     checkpoints = Checkpoints(out_dir, raw, case.checkpoint_interval, participants, scheme, vias(case, solid),
                               after=resume)
     with RunWriter(out_dir, raw, columns, meta, resume=position) as writer:
+        framed = [None]   # the time of the last frame written
+
         def frame(t):
             sets = {}
             for p in participants:
                 sets.update(p.output_fields())
             writer.write_frame(t, sets)
+            framed[0] = t
+
+        def energy(t, row):
+            """The energy log's row of probe row `row`, and the guard (EnergyGrowth where the energy rose)."""
+            if account is None:
+                return
+            line = account.record(t, [row[i] for i in energetic])
+            logs["energy"].write([dict(zip(account.header, line))])
+            account.check(t, line)
 
         def probes(t):
+            row = scheme.probe_row()
             if columns:
-                writer.write_probes(t, scheme.probe_row())
+                writer.write_probes(t, [row[i] for i in plain])
+            energy(t, row)
 
-        kinds = [p.kind for p in participants if hasattr(p, "step_records")] + (["coupling"] if case.coupled else [])
+        kinds = ([p.kind for p in participants if hasattr(p, "step_records")] + (["coupling"] if case.coupled else [])
+                 + (["energy"] if account is not None else []))
         logged = {} if resume is None else resume["output"]["steps"]
         logs = {k: StepLog(out_dir / f"steps_{k}.csv", resume=logged.get(k, 0) if resume else None) for k in kinds}
 
@@ -267,7 +291,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
 
         def checkpoint(t):
             run = {"steps": steps, "clock": list(clock.counts), "wall_time": before["wall_time"] + progress.wall_time,
-                   "warnings": warnings.count}
+                   "warnings": warnings.count, "energy": account.state() if account is not None else None}
             output = {**writer.position(), "steps": {k: log.position() for k, log in logs.items()}}
             checkpoints.write(t, run, output)
 
@@ -279,8 +303,10 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 nonlocal t, steps
                 t, steps = t_reached, steps + new_steps
                 frame_due, probe_due = clock.due(t)
-                if columns and (probe_due or t >= end * (1.0 - 1e-12)):
-                    writer.write_probes(t, row)
+                if probe_due or t >= end * (1.0 - 1e-12):
+                    if columns:
+                        writer.write_probes(t, [row[i] for i in plain])
+                    energy(t, row)
                 if frame_due or t >= end * (1.0 - 1e-12):
                     frame(t)
 
@@ -302,12 +328,14 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 progress.update(t, steps, extra=lambda: "  ".join(p.status() for p in participants
                                                                   if hasattr(p, "status")))
                 writer.beat()
-        except (ParticipantFailure, CouplingFailure) as e:
+        except (ParticipantFailure, CouplingFailure, EnergyGrowth) as e:
             log_steps()
-            frame(max(t, e.time))  # the state that failed, for diagnosis in ParaView
+            if framed[0] != max(t, e.time):
+                frame(max(t, e.time))  # the state that failed, for diagnosis in ParaView
             writer.update(steps=steps, wall_time=before["wall_time"] + progress.wall_time,
                           coupling_summary=scheme.summary(), diagnostics=[p.diagnostics() for p in participants],
-                          checkpoints=checkpoints.summary())
+                          checkpoints=checkpoints.summary(),
+                          energy=account.summary() if account is not None else None)
             writer.close("failed", str(e))
             raise RunFailed(f"{e}; output up to the failure kept in {out_dir}") from None
         except BaseException:   # interrupted, a participant lost: where the last checkpoint is
@@ -321,7 +349,8 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
         warnings.close()
         summary = {"steps": steps, "wall_time": before["wall_time"] + progress.wall_time,
                    "coupling_summary": scheme.summary(), "diagnostics": [p.diagnostics() for p in participants],
-                   "checkpoints": checkpoints.summary()}
+                   "checkpoints": checkpoints.summary(),
+                   "energy": account.summary() if account is not None else None}
         summary["transport_costs"] = {p.kind: p.transport_stats() for p in participants}
         summary["thread_use"] = thread_use(participants)
         writer.update(**summary)

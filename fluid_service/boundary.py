@@ -61,6 +61,9 @@ class BoundarySet:
     velocity_at_step_end: bool = False
     p: np.ndarray = field(default=None)
     force: np.ndarray = field(default=None)
+    # the normal flux the last projection left at each particle (normal_flux), for the relaxed source
+    leftover: np.ndarray = field(default=None)
+    u_end: np.ndarray = field(default=None)
 
     def __post_init__(self):
         self.x = np.ascontiguousarray(self.x, dtype=np.float64)
@@ -74,6 +77,8 @@ class BoundarySet:
         self.a = np.zeros((n, 2)) if self.a is None else np.ascontiguousarray(self.a, dtype=np.float64)
         self.p = np.zeros(n) if self.p is None else np.asarray(self.p, dtype=np.float64)
         self.force = np.zeros((n, 2)) if self.force is None else np.asarray(self.force, dtype=np.float64)
+        self.leftover = np.zeros(n) if self.leftover is None else np.asarray(self.leftover, dtype=np.float64)
+        self.u_end = np.zeros((n, 2)) if self.u_end is None else np.asarray(self.u_end, dtype=np.float64)
 
     def __len__(self):
         return len(self.x)
@@ -210,6 +215,25 @@ def neumann_rhs(pos_w, vel_w, acc_w, normal_w, pos_f, ustar_f, omega, offsets, n
             rx = pos_w[a, 0] - pos_f[f, 0]
             ry = pos_w[a, 1] - pos_f[f, 1]
             s += omega[k] * (gx * rx + gy * ry + (un - gn) * (nx * rx + ny * ry))
+        out[a] = s
+    return out
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
+def normal_flux(pos_w, vel_w, normal_w, pos_f, u_f, omega, offsets, nbrs):
+    """Per boundary particle: sum_f omega_wf [(u_f - u_w) . n_w] [n_w . (r_w - r_f)], the normal-velocity part of
+    the wall row's right-hand side (neumann_rhs) times dt: what a velocity field u_f still carries into or out of
+    the wall."""
+    n = offsets.shape[0] - 1
+    out = np.zeros(n)
+    for a in nb.prange(n):
+        nx = normal_w[a, 0]
+        ny = normal_w[a, 1]
+        s = 0.0
+        for k in range(offsets[a], offsets[a + 1]):
+            f = nbrs[k]
+            un = (u_f[f, 0] - vel_w[a, 0]) * nx + (u_f[f, 1] - vel_w[a, 1]) * ny
+            s += omega[k] * un * (nx * (pos_w[a, 0] - pos_f[f, 0]) + ny * (pos_w[a, 1] - pos_f[f, 1]))
         out[a] = s
     return out
 

@@ -101,6 +101,9 @@ class FluidParticipant:
                 "shifting": type(s.shifting).__name__ if s.shifting else None,
                 "turbulence": type(s.turbulence).__name__ if s.turbulence else None,
                 "h": s.model.h, "domain": [lo.tolist(), hi.tolist(), leaving], "speed_scale": s.model.speed_scale,
+                # the kinetic energy of the whole fluid at the scene's speed scale: what the energy guard's
+                # tolerance is a fraction of
+                "energy_scale": 0.5 * s.model.density * float(s.vol.sum()) * s.model.speed_scale ** 2,
                 "models": self.models(), "warnings": resolution_warnings(self.case)}
 
     def _load_kernels(self) -> None:
@@ -256,15 +259,23 @@ class FluidParticipant:
     # whole-fluid monitors, always written: they are what the stability and surface claims are judged by
     MONITORS = ("fluid_max_speed", "fluid_splash", "fluid_free_surface", "fluid_particles", "fluid_dt")
 
+    # the fluid's energy account (core/energy.py): what it holds, the work the case's moving walls and the
+    # structure have done on it, and what particles that left the domain took away
+    ENERGY = ("energy_fluid_kinetic", "energy_fluid_potential", "energy_fluid_removed", "energy_fluid_wall_work",
+              "energy_fluid_interface_work")
+
     def probe_columns(self) -> list[str]:
-        return self.probes.columns + list(self.MONITORS)
+        return self.probes.columns + list(self.MONITORS) + list(self.ENERGY)
 
     def probe_values(self) -> list[float]:
         s = self.solver
         vmax = largest_norm(s.v)
         monitors = [vmax, int((s.cls == SPLASH).sum()), int((s.cls == FREE_SURFACE).sum()), len(s.x),
                     float(s.last.get("dt", 0.0))]
-        return self.probes.sample(s) + monitors
+        e = s.energy()
+        walls = sum(w for name, w in e["work"].items() if name != STRUCTURE)
+        energies = [e["kinetic"], e["potential"], e["removed"], walls, e["work"].get(STRUCTURE, 0.0)]
+        return self.probes.sample(s) + monitors + energies
 
     def output_fields(self):
         s = self.solver

@@ -13,7 +13,7 @@ from sphfsi.core.kernel import SUPPORT
 
 from .boundary import BoundarySet, block_normals, box_normals
 from .ppe import PressureSolver
-from .shifting import FreeSurfaceShifting, PerTravel, StandardShifting
+from .shifting import FreeSurfaceShifting, PerTime, PerTravel, StandardShifting
 from .solver import FluidModel, FluidSolver
 from .turbulence import SPSTurbulence
 
@@ -190,15 +190,18 @@ def build_model(case: Case, speed: float = 0.0) -> FluidModel:
                       near_surface_factor=f.near_surface_radius, speed_scale=speed, speed_limit=f.speed_limit)
 
 
-def build_parts(case: Case):
-    """Only the parts the scene declares are constructed."""
+def build_parts(case: Case, speed: float = 0.0):
+    """Only the parts the scene declares are constructed; `speed`: the scene's speed scale (shifting per time)."""
     f = case.fluid
     variant = {"none": None,
                "standard": lambda: StandardShifting(f.shifting_coefficient),
                "free_surface": lambda: FreeSurfaceShifting(f.shifting_coefficient)}[f.shifting]
-    shifting = variant if variant is None or f.shifting_per == "step" else lambda: PerTravel(variant())
     turbulence = SPSTurbulence(f.turbulence.coefficient) if f.turbulence is not None else None
-    return (shifting() if shifting else None), turbulence
+    if variant is None or f.shifting_per == "step":
+        return (variant() if variant else None), turbulence
+    if f.shifting_per == "travel":
+        return PerTravel(variant()), turbulence
+    return PerTime(variant(), speed), turbulence
 
 
 def build_solver(case: Case, source: str) -> FluidSolver:
@@ -210,9 +213,9 @@ def build_solver(case: Case, source: str) -> FluidSolver:
     x = build_fluid_particles(case, source, walls)
     dx = case.numerics.dx
     ps = case.fluid.pressure_solver
-    shifting, turbulence = build_parts(case)
-    solver = FluidSolver(x, np.zeros_like(x), np.full(len(x), dx * dx), walls,
-                         build_model(case, speed_scale(case, x, walls)),
+    speed = speed_scale(case, x, walls)
+    shifting, turbulence = build_parts(case, speed)
+    solver = FluidSolver(x, np.zeros_like(x), np.full(len(x), dx * dx), walls, build_model(case, speed),
                          PressureSolver(ps.method, rtol=ps.rtol, max_iterations=ps.max_iterations,
                                         amg_reuse=ps.amg_reuse),
                          shifting=shifting, turbulence=turbulence)

@@ -135,7 +135,7 @@ class StandardShifting:
     def __init__(self, eps):
         self.eps = float(eps)
 
-    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None):
+    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None, dt=None):
         return standard_shift(rbar, n_neighbours, h, self.eps if eps is None else eps)
 
 
@@ -143,7 +143,7 @@ class FreeSurfaceShifting(StandardShifting):
     """Scene part `shifting = "free_surface"`: the paper's Eq. 26-32 on top of the standard shift."""
     name = "free_surface"
 
-    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None):
+    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None, dt=None):
         return free_surface_shift(standard_shift(rbar, n_neighbours, h, self.eps if eps is None else eps), cls,
                                   normal)
 
@@ -165,8 +165,28 @@ class PerTravel:
         self.name = f"{base.name} per travel"
         self.eps = base.eps
 
-    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None):
+    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None, dt=None):
         factor = travel / (REFERENCE_TRAVEL * h)
         if not factor > 0.0:   # a fluid at rest moves nothing, and is shifted nothing
             return np.zeros_like(rbar)
+        return self.base.displacement(rbar, n_neighbours, cls, normal, h, eps=self.base.eps * factor)
+
+
+class PerTime:
+    """Scene part `shifting_per = "time"`: the variant's shift scaled by dt U / (0.25 h), U the larger of the scene's
+    speed scale (sqrt(2 g H), the fastest prescribed wall) and the fastest particle's speed: the shift per unit of
+    time does not depend on the step, as with PerTravel, but a fluid slower than its speed scale (at rest, or
+    sloshing) keeps being shifted as the scale says. Equal to the per-step shift at CFL-limited steps of the default
+    CFL 0.25 in a flow at least as fast as its scale; half of it at half that CFL."""
+
+    def __init__(self, base, speed):
+        if not speed > 0.0:
+            raise ValueError(f"shifting per time needs a positive speed scale, got {speed!r}")
+        self.base = base
+        self.speed = float(speed)
+        self.name = f"{base.name} per time"
+        self.eps = base.eps
+
+    def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None, dt=None):
+        factor = max(dt * self.speed, travel) / (REFERENCE_TRAVEL * h)
         return self.base.displacement(rbar, n_neighbours, cls, normal, h, eps=self.base.eps * factor)

@@ -22,8 +22,9 @@ from sphfsi.core.kernel import SUPPORT, pair_gradients, pair_kernels
 from sphfsi.core.neighbours import neighbour_lists, reversed_lists
 from sphfsi.core.reductions import all_finite, any_outside, largest_norm
 
+from . import energy
 from . import operators as op
-from .boundary import (BoundarySet, fluid_side_normals, neumann_rhs, pressure_forces, robin_entries, shepard_average,
+from .boundary import (BoundarySet, fluid_side_normals, neumann_rhs, normal_flux, pressure_forces, robin_entries, shepard_average,
                        shepard_weights, wetted)
 from .free_surface import classify, ppe_weights, surface_normals
 from .ppe import PressureSolver, grouped_rows, laplacian_rows, stacked_csr, unanchored_rows
@@ -102,6 +103,9 @@ class FluidSolver:
         self.steps = 0
         self.last = {}
         self.history = []   # per-step records (drained by whoever logs them)
+        # the work each moving boundary set has done on the fluid since the start [J/m] (fluid_service/energy.py)
+        self.work = {b.name: 0.0 for b in self.boundaries if b.moving}
+        self.removed_energy = 0.0   # the kinetic and potential energy of particles removed from the domain
         self._acc_max = math.hypot(*model.gravity)
         self._acc_prev = np.zeros_like(self.v)
         # the divergence the last projection left in its velocity (at its own positions), for the relaxed source
@@ -245,11 +249,9 @@ class FluidSolver:
         S = self._sources(xs, ff, fb)
 
         L = self._correction(S)
-        div_r = np.zeros(nf)
         wet = [self.vol] + [b.vol * self._wet(b, xs, back) if m.wet_surface_detection else b.vol
                             for b, back in zip(B, bf)]
-        for x_b, _, offsets, nbrs, grad, vol in _each(S, wet):
-            op.position_divergence(xs, x_b, vol, offsets, nbrs, grad, div_r)
+        div_r = self._position_divergence(xs, S, wet)
         alpha = ppe_weights(div_r)
 
         # intermediate velocity, Eq. 16 (Morris viscosity with the eddy viscosity of Eq. 3 where a scene has it)
@@ -283,7 +285,7 @@ class FluidSolver:
         keep = self._kept_leftover(dt)
         if keep > 0.0:
             source = div_u - keep * self._leftover
-        A, rhs, diag = self._assemble(xs, u_star, alpha, source, S, bf, omega, dt, L)
+        A, rhs, diag = self._assemble(xs, u_star, alpha, source, S, bf, omega, dt, L, keep)
         if self.model.surface_pressure == "half_spacing":
             rhs[:nf] += (1.0 - alpha) * diag * self._surface_pressure(S, wet)
         A, rhs, anchored = self._anchor(A, rhs, div_r)
@@ -303,9 +305,13 @@ class FluidSolver:
             v_new_s = [v_new] + [shepard_average(om, v_new, *lists) for om, lists in zip(omega, bf)]
             for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
                 op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
+            for b, lists, om in zip(B, bf, omega):
+                b.leftover = normal_flux(b.x, b.u_end, b.normal, xs, v_new, om, *lists)
         x_new = self.x + 0.5 * dt * (self.v + v_new)
         for b, lists in zip(B, bf):
             b.force = pressure_forces(b.x, b.p, b.vol, xs, p_f, self.vol, *lists, h)
+            if b.moving:
+                self.work[b.name] += dt * energy.boundary_power(b.force, b.v)
 
         # classes at the new positions, then the shift (section 3)
         x_new, v_new, p_f, n_shifted = self._classify_and_shift(x_new, v_new, p_f, radius, dt)
@@ -353,6 +359,13 @@ class FluidSolver:
             grads = [pair_gradients(x, x_b, *lists, self.model.h) for x_b, _, lists in sets]
         return [(x_b, vol_b, *lists, g) for (x_b, vol_b, lists), g in zip(sets, grads)]
 
+    def _position_divergence(self, x, S, volumes):
+        """div r of the fluid particles at x over the source sets S, with `volumes` per set."""
+        div_r = np.zeros(len(x))
+        for x_b, _, offsets, nbrs, grad, vol_b in _each(S, volumes):
+            op.position_divergence(x, x_b, vol_b, offsets, nbrs, grad, div_r)
+        return div_r
+
     def _wet(self, b: BoundarySet, xs, lists):
         """How far each boundary particle is wetted (boundary.wetted): 1 where some fluid neighbour reaches its
         height (against gravity), 0 for the dry wall a spacing above the waterline, continuous in between. The
@@ -398,7 +411,7 @@ class FluidSolver:
         L, _ = op.invert_moments(M)
         return L
 
-    def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt, L=None):
+    def _assemble(self, xs, u_star, alpha, div_u, S, bf, omega, dt, L=None, keep=0.0):
         """The PPE matrix (CSR, rows by ascending column), its right-hand side and the diagonal of its fluid rows:
         the fluid rows of Eq. 12 weighted by alpha (Eq. 20-21), then each boundary set's rows. Built row by row
         from the pair lists, the matrix that ppe.matrix_triplets and csr_from_triplets make of the same pairs
@@ -445,8 +458,11 @@ class FluidSolver:
                                          m.density)
                 values, own = scale * (terms - om), scale * (1.0 + d)
             parts.append(grouped_rows(offsets, nbrs, values, start, own))
-            rhs_b.append(scale * m.density * neumann_rhs(b.x, u_end, b.a, b.normal, xs, u_star, om, offsets, nbrs,
-                                                                 gravity, 1.0 / dt))
+            rhs = neumann_rhs(b.x, u_end, b.a, b.normal, xs, u_star, om, offsets, nbrs, gravity, 1.0 / dt)
+            if keep > 0.0:   # the normal velocity the last projection left at the wall, relaxed as the divergence
+                rhs = rhs - keep * b.leftover / dt
+            rhs_b.append(scale * m.density * rhs)
+            b.u_end = u_end
             start += len(b)
         return stacked_csr(parts, (n, n)), np.concatenate([rhs_f] + rhs_b), diag
 
@@ -507,11 +523,10 @@ class FluidSolver:
                                  for b, lists in zip(self.boundaries, fb)]
         else:
             seen = [self.vol] + [b.vol for b in self.boundaries]
-        div_r = np.zeros(nf)
+        div_r = self._position_divergence(x, S, seen)
         gpsi = np.zeros((nf, 2))
         nn = np.zeros(nf, dtype=np.int64)
         for x_b, _, offsets, nbrs, grad, vol_b in _each(S, seen):
-            op.position_divergence(x, x_b, vol_b, offsets, nbrs, grad, div_r)
             op.kernel_gradient_sum(x, x_b, vol_b, offsets, nbrs, grad, gpsi)
             nn = nn + np.diff(offsets)
         near = self.model.near_surface_factor * h
@@ -523,7 +538,7 @@ class FluidSolver:
         for x_b, _, offsets, nbrs, _, wab, vol_b in _each(S, values, seen):
             op.mean_relative_position(x, x_b, vol_b, offsets, nbrs, wab, rbar)
         travel = dt * largest_norm(v)   # the fastest particle's step
-        dr = self.shifting.displacement(rbar, nn, cls, normal, h, travel)
+        dr = self.shifting.displacement(rbar, nn, cls, normal, h, travel, dt=dt)
         L = self._correction(S)
         gp = np.zeros((nf, 2))
         gu = np.zeros((nf, 2, 2))
@@ -537,6 +552,13 @@ class FluidSolver:
         return x + dr, v2, p2, int((np.abs(dr).sum(axis=1) > 0).sum())
 
     # ------------------------------------------------------------------ bookkeeping
+    def energy(self) -> dict:
+        """Kinetic and potential energy of the fluid and the work each moving boundary set has done on it [J/m]."""
+        m = self.model
+        return {"kinetic": energy.kinetic(m.density, self.vol, self.v),
+                "potential": energy.potential(m.density, self.vol, self.x, m.gravity), "work": dict(self.work),
+                "removed": self.removed_energy}
+
     def save_state(self) -> dict:
         """A copy of the whole state (fluid and boundary sets), independent of later steps."""
         state = {k: copy.deepcopy(v) for k, v in vars(self).items() if k not in self.NOT_STATE}
@@ -557,6 +579,10 @@ class FluidSolver:
     def remove(self, mask):
         """Drop the fluid particles where mask is True (particles that left the domain)."""
         keep = ~np.asarray(mask, dtype=bool)
+        gone = ~keep
+        m = self.model
+        self.removed_energy += (energy.kinetic(m.density, self.vol[gone], self.v[gone])
+                                + energy.potential(m.density, self.vol[gone], self.x[gone], m.gravity))
         self.x, self.v, self.vol = self.x[keep], self.v[keep], self.vol[keep]
         self.p, self.cls = self.p[keep], self.cls[keep]
         self._acc_prev = self._acc_prev[keep]

@@ -9,7 +9,8 @@ Variables (value references in this order):
                rebuilt from the case with these values when initialisation ends
   inputs       fx[i], fy[i]: force [N per metre of depth] on interface particle i, start 0, held until changed
   outputs      x[i], y[i], vx[i], vy[i]: position [m] and velocity [m/s] of interface particle i;
-               one output per probe column (e.g. tip_x, tip_y: displacement of the material point [m])
+               one output per probe column (e.g. tip_x, tip_y: displacement of the material point [m]), and the
+               energy account energy_solid_kinetic, _strain, _potential, _interface_work [J/m] (core/energy.py)
   locals       solid_time [s] (the solid's simulated time; after a failed step the time of the failed state),
                solid_steps (integer: solid time steps taken so far), kinetic_energy, strain_energy [J/m]
 The interface is the solid's interface particles (case with a fluid); a solid-only case has none, and then only
@@ -184,7 +185,9 @@ class SolidSlave(Fmi2Slave):
         for k, column in enumerate(self.participant.probe_columns()):
             self.register_variable(Real(
                 column, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                initial=Fmi2Initial.exact, description=f"probe column {column} [m]",
+                initial=Fmi2Initial.exact,
+                description=(f"energy account {column[len('energy_'):]} [J/m]" if column.startswith("energy_")
+                             else f"probe column {column} [m]"),
                 getter=lambda j=k: self.probe[j]))
         self.register_variable(Real(
             "solid_time", causality=Fmi2Causality.local, variability=Fmi2Variability.continuous,

@@ -34,11 +34,21 @@ class SolidParticipant:
                                      self.solver.p.vol, self.solver.model.h)
         p = self.solver.p
         return {"kind": self.kind, "particles": int(p.n), "clamped": int((~p.free).sum()),
+                "energy_scale": self.energy_scale(),
                 "sets": {k: int(len(v)) for k, v in self.sets.items()},
                 "stable_dt": self.solver.model.stable_dt, "wave_speed": self.solver.model.wave_speed,
                 "second_order_particles": int(self.solver.corrected.sum()),
                 "interface_particles": int(len(self.interface)),
                 "warnings": thickness_warnings(self.case), "models": self.models()}
+
+    def energy_scale(self) -> float:
+        """The body's energy scale [J/m] for the energy guard: its initial kinetic and strain energy and the work
+        its own weight can do over the body's extent."""
+        s = self.solver
+        g = np.asarray(s.model.gravity, dtype=np.float64)
+        gn = float(np.linalg.norm(g))
+        fall = float(np.ptp(s.p.X @ (g / gn))) if gn > 0.0 else 0.0
+        return s.kinetic_energy() + s.strain_energy() + float(s.mass.sum()) * gn * fall
 
     def models(self) -> dict:
         """The parts this solid was built with."""
@@ -95,15 +105,21 @@ class SolidParticipant:
         self.restore_snapshot(state["solver"])
         return self.solver.t
 
+    # the solid's energy account (core/energy.py): what it holds and the work the fluid's loads have done on it
+    ENERGY = ("energy_solid_kinetic", "energy_solid_strain", "energy_solid_potential", "energy_solid_interface_work")
+
     def probe_columns(self) -> list[str]:
-        return self.probes.columns
+        return self.probes.columns + list(self.ENERGY)
 
     def probe_values(self) -> np.ndarray:
-        return self.probes.sample(self.solver.p.x - self.solver.p.X)
+        s = self.solver
+        energies = [s.kinetic_energy(), s.strain_energy(), s.potential_energy(), s.external_work()]
+        return np.concatenate([self.probes.sample(s.p.x - s.p.X), energies])
 
     def output_fields(self):
         return {"solid": self.solver.fields()}
 
     def diagnostics(self) -> dict:
         s = self.solver
-        return {"solid_steps": s.steps, "kinetic_energy": s.kinetic_energy(), "strain_energy": s.strain_energy()}
+        return {"solid_steps": s.steps, "kinetic_energy": s.kinetic_energy(), "strain_energy": s.strain_energy(),
+                "potential_energy": s.potential_energy(), "external_work": s.external_work()}

@@ -104,6 +104,7 @@ class SolidSolver:
         self.P = np.zeros((n, 2, 2))
         self.C = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
         self._work = np.zeros(1)
+        self._ext_work = np.zeros(1)   # the work the external forces (the fluid's loads) have done on the body
         self.t = 0.0
         self.steps = 0
         self._refresh_acceleration()
@@ -161,7 +162,7 @@ class SolidSolver:
     def save_state(self) -> dict:
         return {"x": self.p.x.copy(), "v": self.p.v.copy(), "acc": self.acc.copy(), "f_ext": self.f_ext.copy(),
                 "F": self.F.copy(), "sigma": self.sigma.copy(), "P": self.P.copy(), "C": self.C.copy(),
-                "work": self._work.copy(), "t": self.t, "steps": self.steps}
+                "work": self._work.copy(), "ext_work": self._ext_work.copy(), "t": self.t, "steps": self.steps}
 
     def restore_state(self, state: dict) -> None:
         for key in ("x", "v"):
@@ -169,6 +170,7 @@ class SolidSolver:
         for key in ("acc", "f_ext", "F", "sigma", "P", "C"):
             getattr(self, key)[:] = state[key]
         self._work[:] = state["work"]
+        self._ext_work[:] = state["ext_work"]
         self.t = state["t"]
         self.steps = state["steps"]
 
@@ -181,12 +183,15 @@ class SolidSolver:
         n = max(1, math.ceil(span / self.model.stable_dt * (1.0 - 1e-12)))
         dt = span / n
         m = self.model
+        before = self.p.x.copy()
         with kernel_threads(self.threads):
             done, status, bad = run_steps(
                 n, dt, self.p.x, self.p.v, self.acc, self.p.free, self.p.vol, m.density, self.offsets,
                 self.nbrs, self.G, self.Ga, self.Gb, m.lam, m.mu, m.av_alpha, m.av_beta, m.wave_speed, m.h,
                 m.damping, self.f_ext, m.gravity[0], m.gravity[1], self.F, self.sigma, self.P, self.C, self._work)
         self.steps += done
+        # the loads are held over the advance, so their work is their dot product with the displacement
+        self._ext_work[0] += float(np.einsum("ij,ij->", self.f_ext, self.p.x - before))
         if status != 0:
             self.t += (done + 1) * dt
             self.steps += 1
@@ -197,6 +202,15 @@ class SolidSolver:
     # ---- diagnostics and output ----------------------------------------------------------------------
     def kinetic_energy(self) -> float:
         return 0.5 * float((self.mass[:, None] * self.p.v ** 2).sum())
+
+    def potential_energy(self) -> float:
+        """-sum_a m_a g . x_a of the body's own weight (zero without solid.gravity) [J/m]."""
+        g = np.asarray(self.model.gravity, dtype=np.float64)
+        return -float(self.mass @ (self.p.x @ g)) if g.any() else 0.0
+
+    def external_work(self) -> float:
+        """The work the external forces (the fluid's loads) have done on the body since the start [J/m]."""
+        return float(self._ext_work[0])
 
     def strain_energy(self) -> float:
         """Stored energy as the accumulated stress work sum_a V_a int P : dF (per unit thickness, J/m)."""

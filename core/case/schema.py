@@ -49,6 +49,10 @@ class CaseInfo(Strict):
     # the named settings the case runs with: "standard" as written, or its [fidelity.draft] / [fidelity.fine]
     # table applied (sphfsi --fidelity; --set still wins)
     fidelity: Literal["draft", "standard", "fine"] = "standard"
+    # the energy guard (core/energy.py): a run whose mechanical energy rises above its initial value plus the work
+    # put in by more than this fraction of its energy scale (1/2 M U^2 of the fluid at its speed scale, the solid's
+    # initial and weight energy) stops as unstable
+    energy_tolerance: Annotated[float, Field(gt=0.0, le=100.0)] = 0.05
 
 
 class Numerics(Strict):
@@ -219,7 +223,7 @@ class Fluid(Strict):
     shifting: Literal["none", "standard", "free_surface"] = "free_surface"
     # the shift per step, as the paper (Eq. 24: eps rbar every step, so that a smaller dt shifts more per unit of
     # time), or per travel (eps scaled by the step's dt max|u| / 0.25 h, as Xu et al.'s original form)
-    shifting_per: Literal["step", "travel"] = "step"
+    shifting_per: Literal["step", "travel", "time"] = "step"
     shifting_coefficient: Annotated[float, Field(gt=0.0, le=0.5)] = 0.2
     # near-surface class: within this many h of a free-surface particle. METHOD section 3 says h; the default
     # is the kernel support 2h, because the rows between h and 2h below the surface have truncated supports
@@ -229,14 +233,14 @@ class Fluid(Strict):
     pressure_gradient: Literal["difference", "symmetric"] = "difference"
     # PPE rows: Eq. 12 as written, or less their error on linear fields (exact for a hydrostatic field next to a
     # free surface, where Eq. 12's truncated rows are not; docs/method-notes.md, "Consistent Laplacian")
-    laplacian: Literal["standard", "consistent"] = "standard"
+    laplacian: Literal["standard", "consistent"] = "consistent"
     # the last projection's leftover divergence removed over tau = divergence_relaxation h / U (U the larger of the
     # fastest fluid speed and the scene's speed scale) rather than within each step, where it would put
     # leftover / dt into the pressure; 0: within each step (Eq. 17 as written; docs/method-notes.md)
-    divergence_relaxation: Annotated[float, Field(ge=0.0, le=100.0)] = 0.0
+    divergence_relaxation: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
     # the dry wall above the waterline in the particle classes, surface normals and shift, or only the wetted
     # walls (as the PPE's div r sees them): with it, the shift pushes the water at a side wall away from it
-    dry_wall: Literal["included", "excluded"] = "included"
+    dry_wall: Literal["included", "excluded"] = "excluded"
     # P = 0 at the free-surface particles (Eq. 20-21 as written) or on the surface half a spacing outside them
     surface_pressure: Literal["zero", "half_spacing"] = "half_spacing"
     wall_slip: Literal["no_slip", "free_slip"] = "no_slip"
