@@ -445,3 +445,60 @@ def test_the_compiled_group_search_finds_scipys_groups():
     _, ref = connected_components(A, directed=True, connection="weak")
     same = label[:, None] == label[None, :]
     assert np.array_equal(same, ref[:, None] == ref[None, :])
+
+
+def _rows(fluid, sets, vols, h, alpha, correction=None):
+    lists = [neighbour_lists(fluid, 2 * h)] + [neighbour_lists(fluid, 2 * h, s) for s in sets[1:]]
+    grads = [pair_gradients(fluid, s, *l, h) for s, l in zip(sets, lists)]
+    indptr, indices, data, diag, at = laplacian_rows(fluid, alpha, [l[0] for l in lists], [l[1] for l in lists],
+                                                     grads, sets, vols, h, correction=correction)
+    n = sum(len(s) for s in sets)
+    return stacked_csr([(indptr, indices, data)], (len(fluid), n)), lists, grads
+
+
+def _corrections(fluid, sets, vols, lists, grads):
+    from sphfsi.fluid_service.operators import invert_moments, moment_matrix
+    M = np.zeros((len(fluid), 2, 2))
+    for s, v, (off, nb), g in zip(sets, vols, lists, grads):
+        moment_matrix(fluid, s, v, off, nb, g, M)
+    return invert_moments(M)[0]
+
+
+def test_the_consistent_rows_are_exact_for_linear_fields_where_eq12_is_not():
+    # a jittered water block on a floor, open above: the rows next to the free surface have truncated supports
+    rng = np.random.default_rng(11)
+    dx = 0.05
+    h = 1.2 * dx
+    fluid = lattice_block((0.0, 0.0), (1.0, 0.5), dx)
+    fluid = fluid + 0.15 * dx * rng.uniform(-1, 1, fluid.shape)
+    wall = lattice_block((-0.15, -0.15), (1.15, 0.0), dx)
+    sets, vols = [fluid, wall], [np.full(len(fluid), dx * dx), np.full(len(wall), dx * dx)]
+    alpha = np.ones(len(fluid))
+    field = np.concatenate([3.0 + 2.0 * s[:, 0] - 7.0 * s[:, 1] for s in sets])   # linear everywhere
+    standard, lists, grads = _rows(fluid, sets, vols, h, alpha)
+    L = _corrections(fluid, sets, vols, lists, grads)
+    consistent, _, _ = _rows(fluid, sets, vols, h, alpha, correction=L)
+    surface = fluid[:, 1] > 0.5 - 2 * h
+    scale = np.abs(standard.diagonal()).max() * 7.0 * dx
+    assert np.abs(consistent @ field).max() < 1e-11 * scale
+    assert np.abs(standard @ field)[surface].max() > 1e-2 * scale     # Eq. 12 takes it for a curved field
+    # the same stencil; in the full, symmetric supports of an undisturbed lattice the rows are Eq. 12's
+    assert np.array_equal(standard.indptr, consistent.indptr) and np.array_equal(standard.indices, consistent.indices)
+    lattice = lattice_block((0.0, 0.0), (1.0, 1.0), dx)
+    inner = inside_box(lattice, (3 * dx, 3 * dx), (1 - 3 * dx, 1 - 3 * dx))
+    vol = [np.full(len(lattice), dx * dx)]
+    plain, lists, grads = _rows(lattice, [lattice], vol, h, np.ones(len(lattice)))
+    exact, _, _ = _rows(lattice, [lattice], vol, h, np.ones(len(lattice)),
+                        correction=_corrections(lattice, [lattice], vol, lists, grads))
+    diff = abs(plain - exact).tocsr()
+    assert np.abs(diff[np.nonzero(inner)[0]].data).max(initial=0.0) < 1e-9 * np.abs(plain.data).max()
+
+
+def test_a_correction_of_the_wrong_size_is_refused():
+    dx = 0.1
+    pos = lattice_block((0.0, 0.0), (0.5, 0.5), dx)
+    off, nb = neighbour_lists(pos, 0.24)
+    g = pair_gradients(pos, pos, off, nb, 0.12)
+    with pytest.raises(ValueError, match="correction has shape"):
+        laplacian_rows(pos, np.ones(len(pos)), [off], [nb], [g], [pos], [np.full(len(pos), 0.01)], 0.12,
+                       correction=np.zeros((3, 2, 2)))
