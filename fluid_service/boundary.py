@@ -222,8 +222,8 @@ def neumann_rhs(pos_w, vel_w, acc_w, normal_w, pos_f, ustar_f, omega, offsets, n
 @nb.njit(cache=True, parallel=True, nogil=True)
 def normal_flux(pos_w, vel_w, normal_w, pos_f, u_f, omega, offsets, nbrs):
     """Per boundary particle: sum_f omega_wf [(u_f - u_w) . n_w] [n_w . (r_w - r_f)], the normal-velocity part of
-    the wall row's right-hand side (neumann_rhs) times dt: what a velocity field u_f still carries into or out of
-    the wall."""
+    the wall row's right-hand side (neumann_rhs) times dt: what a velocity field u_f still carries into the wall
+    (positive: n_w points into the fluid and r_w - r_f out of it) or away from it (negative)."""
     n = offsets.shape[0] - 1
     out = np.zeros(n)
     for a in nb.prange(n):

@@ -8,6 +8,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
 from sphfsi.core.kernel import SUPPORT, w
+from sphfsi.core.neighbours import neighbour_lists
 from sphfsi.core.reductions import largest_norm
 from sphfsi.core.threads import thread_governor
 
@@ -33,13 +34,23 @@ class FluidProbes:
         return [self._front(solver, p) if p.quantity == "front" else self._pressure(solver, p)
                 for _, p in self.items]
 
+    # a particle on the floor is part of the water's front when at least this many fluid particles lie within
+    # 1.5 spacings of it: a droplet skating ahead on the floor (its only neighbours the wall's) is not, where a
+    # film one particle thick is (its neighbours behind and above it)
+    FRONT_NEIGHBOURS = 2
+
     def _front(self, solver, probe) -> float:
-        # leading edge of the fluid touching the floor: splash particles (no neighbour at all) do not count
+        # leading edge of the water touching the floor: splash particles and lone droplets do not count
         height = probe.height or 1.5 * self.dx
-        on_floor = (solver.x[:, 1] - probe.floor < height) & (solver.cls != SPLASH)
-        if not on_floor.any():
+        on_floor = np.flatnonzero((solver.x[:, 1] - probe.floor < height) & (solver.cls != SPLASH))
+        if not len(on_floor):
             return float("nan")
-        return float(solver.x[on_floor, 0].max() + 0.5 * self.dx - probe.origin)
+        offsets, _ = neighbour_lists(solver.x[on_floor], 1.5 * self.dx, solver.x)
+        # each floor particle finds itself among the fluid particles: one more than its neighbours
+        body = on_floor[np.diff(offsets) > self.FRONT_NEIGHBOURS]
+        if not len(body):
+            return float("nan")
+        return float(solver.x[body, 0].max() + 0.5 * self.dx - probe.origin)
 
     def _pressure(self, solver, probe) -> float:
         pt = np.asarray(probe.position, dtype=np.float64)

@@ -62,6 +62,7 @@ class FluidModel:
     # the dry wall above the waterline in the particle classes, surface normals and shift ("included"), or only
     # the wetted walls, as div r in the PPE sees them ("excluded")
     dry_wall: str = "included"
+    negative_pressure: str = "kept"   # "zero": the projection's gradient takes negative fluid pressures as 0
     wall_no_slip: bool = True         # viscous wall velocity 2 u_w - <u_f> (no slip) or <u_f> (free slip)
     speed_scale: float = 0.0          # [m/s] of the scene (sqrt(2 g H), prescribed wall speeds); 0: none
     speed_limit: float = 5.0          # a fluid speed above speed_limit * max(speed_scale, moving sets' speed) stops
@@ -306,7 +307,8 @@ class FluidSolver:
             for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
                 op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
             for b, lists, om in zip(B, bf, omega):
-                b.leftover = normal_flux(b.x, b.u_end, b.normal, xs, v_new, om, *lists)
+                if not b.moving:   # only the flow away from the wall: what goes into it is stopped every step
+                    b.leftover = np.minimum(normal_flux(b.x, b.u_end, b.normal, xs, v_new, om, *lists), 0.0)
         x_new = self.x + 0.5 * dt * (self.v + v_new)
         for b, lists in zip(B, bf):
             b.force = pressure_forces(b.x, b.p, b.vol, xs, p_f, self.vol, *lists, h)
@@ -459,8 +461,8 @@ class FluidSolver:
                 values, own = scale * (terms - om), scale * (1.0 + d)
             parts.append(grouped_rows(offsets, nbrs, values, start, own))
             rhs = neumann_rhs(b.x, u_end, b.a, b.normal, xs, u_star, om, offsets, nbrs, gravity, 1.0 / dt)
-            if keep > 0.0:   # the normal velocity the last projection left at the wall, relaxed as the divergence
-                rhs = rhs - keep * b.leftover / dt
+            if keep > 0.0 and not b.moving:   # the normal flow the last projection left at a fixed wall, relaxed
+                rhs = rhs - keep * b.leftover / dt  # as the divergence (a moving one's is the coupling's to answer)
             rhs_b.append(scale * m.density * rhs)
             b.u_end = u_end
             start += len(b)
@@ -495,6 +497,8 @@ class FluidSolver:
         h = self.model.h
         xs = S[0][0]
         grad_p = np.zeros_like(xs)
+        if self.model.negative_pressure == "zero":   # the water holds no tension: below 0 it pulls nothing
+            p_f = np.maximum(p_f, 0.0)
         pressures = [p_f] + [b.p for b in self.boundaries]
         for x_b, vol_b, offsets, nbrs, grad, p_b in _each(S, pressures):
             if self.model.pressure_gradient == "difference":

@@ -16,7 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from sphfsi.core.case.schema import Case
-from sphfsi.core.output import PROBES_CSV, RUN_JSON, read_probes, read_run_info
+from sphfsi.core.output import PROBES_CSV, RUN_JSON, read_energy, read_probes, read_run_info
 
 from .registry import KINDS, plot_validation
 
@@ -63,18 +63,43 @@ def _probe_label(run_info: dict, probe: str) -> str:
     return f"{probe} displacement [m]"
 
 
-def plot_probes(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarray) -> Path:
-    """Write probes.png: one subplot per probe, its components against time."""
+def _energy_panel(ax, energy) -> None:
+    """The energy account against time: each participant's held energy and the drift, from their first values."""
+    columns, data = energy
+    col = {c: i for i, c in enumerate(columns)}
+    t = data[:, col["t"]]
+    held = {}
+    for c in columns:
+        kind, _, part = c.partition("_")
+        if part in ("kinetic", "potential", "strain", "removed"):
+            held.setdefault(kind, []).append(col[c])
+    for kind, idx in held.items():
+        e = data[:, idx].sum(axis=1)
+        ax.plot(t, e - e[0], label=f"{kind} energy")
+    if "wall_work" in col and np.any(data[:, col["wall_work"]]):
+        ax.plot(t, data[:, col["wall_work"]], label="work of moving walls", linestyle=":")
+    ax.plot(t, data[:, col["drift"]], label="total less work put in", color="k", linewidth=1.2)
+    ax.set_ylabel("energy since t0 [J/m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+
+
+def plot_probes(out_dir: Path, run_info: dict, columns: list[str], data: np.ndarray, energy=None) -> Path:
+    """Write probes.png: one subplot per probe, its components against time, and (`energy`: the columns and rows
+    of steps_energy.csv) a last one of the run's energy account."""
     if "t" not in columns:
         raise ValueError(f"{out_dir / PROBES_CSV}: no 't' column (columns: {columns})")
     t = data[:, columns.index("t")]
     groups = group_probe_columns(columns)
-    n = max(len(groups), 1)
+    with_energy = energy is not None and len(energy[1]) > 0
+    n = max(len(groups), 1) + (1 if with_energy else 0)
     fig = Figure(figsize=(8.0, 1.0 + 2.6 * n), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     if not groups:
         axes[0].text(0.5, 0.5, "no probe columns", ha="center", va="center", transform=axes[0].transAxes)
+    if with_energy:
+        _energy_panel(axes[-1], energy)
     for ax, (probe, idx) in zip(axes, groups.items()):
         for i in idx:
             ax.plot(t, data[:, i], label=columns[i], marker="." if len(t) < 30 else None)
@@ -109,7 +134,7 @@ def plot_run(out_dir) -> list[Path]:
     if not isinstance(run_info, dict):
         raise ValueError(f"{out_dir / RUN_JSON}: expected a JSON object")
     columns, data = read_probes(out_dir)
-    written = [plot_probes(out_dir, run_info, columns, data)]
+    written = [plot_probes(out_dir, run_info, columns, data, read_energy(out_dir))]
     if _validation_kind(run_info) in KINDS:
         written.extend(plot_validation(out_dir, Case.model_validate(run_info["case"]), columns, data))
     return written

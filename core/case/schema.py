@@ -223,7 +223,7 @@ class Fluid(Strict):
     shifting: Literal["none", "standard", "free_surface"] = "free_surface"
     # the shift per step, as the paper (Eq. 24: eps rbar every step, so that a smaller dt shifts more per unit of
     # time), or per travel (eps scaled by the step's dt max|u| / 0.25 h, as Xu et al.'s original form)
-    shifting_per: Literal["step", "travel", "time"] = "step"
+    shifting_per: Literal["step", "travel", "time"] = "time"
     shifting_coefficient: Annotated[float, Field(gt=0.0, le=0.5)] = 0.2
     # near-surface class: within this many h of a free-surface particle. METHOD section 3 says h; the default
     # is the kernel support 2h, because the rows between h and 2h below the surface have truncated supports
@@ -241,6 +241,9 @@ class Fluid(Strict):
     # the dry wall above the waterline in the particle classes, surface normals and shift, or only the wetted
     # walls (as the PPE's div r sees them): with it, the shift pushes the water at a side wall away from it
     dry_wall: Literal["included", "excluded"] = "excluded"
+    # the projection's pressure gradient takes the fluid's negative (sub-atmospheric) pressures as they are, or as
+    # zero: water that holds no tension (the PPE's suction behind impacts and in splashes pulls particles together)
+    negative_pressure: Literal["kept", "zero"] = "kept"
     # P = 0 at the free-surface particles (Eq. 20-21 as written) or on the surface half a spacing outside them
     surface_pressure: Literal["zero", "half_spacing"] = "half_spacing"
     wall_slip: Literal["no_slip", "free_slip"] = "no_slip"
@@ -361,7 +364,8 @@ class Probe(Strict):
 
     body = "solid": a material point; columns <name>_x, <name>_y are its displacement from its start.
     body = "fluid", quantity = "front": the leading edge of the fluid along a floor; column <name>_x is the
-        largest x + dx/2 of the fluid particles within `height` of the floor at y = floor, minus `origin`.
+        largest x + dx/2 of the fluid particles within `height` of the floor at y = floor that have at least two
+        fluid particles within 1.5 dx (a droplet skating ahead is not the front), minus `origin`.
     body = "fluid", quantity = "pressure": the pressure at `position` (Shepard average of fluid and wall
         particles); column <name>_p."""
     body: Literal["solid", "fluid"]

@@ -20,9 +20,9 @@ cannot cut in half), readers.py (reading a run back), step_log.py (the step logs
 """
 from .journal import recover
 from .layout import JOURNAL, PROBES_CSV, RESULT_H5, RESULT_XDMF, RUN_JSON
-from .readers import read_case, read_frames, read_probes, read_run_info
+from .readers import read_case, read_energy, read_frames, read_probes, read_run_info
 from .step_log import StepLog
 from .writer import RunWriter, package_versions
 
-__all__ = ["RunWriter", "StepLog", "recover", "read_case", "read_frames", "read_probes", "read_run_info",
+__all__ = ["RunWriter", "StepLog", "recover", "read_case", "read_energy", "read_frames", "read_probes", "read_run_info",
            "package_versions", "JOURNAL", "PROBES_CSV", "RESULT_H5", "RESULT_XDMF", "RUN_JSON"]

@@ -3,6 +3,7 @@
 RESULT_H5 = "result.h5"
 RESULT_XDMF = "result.xdmf"
 PROBES_CSV = "probes.csv"
+ENERGY_CSV = "steps_energy.csv"   # the energy account (core/energy.py), one row per probe instant
 RUN_JSON = "run.json"
 JOURNAL = ".result.h5.journal"
 

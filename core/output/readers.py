@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 
 from .journal import recover
-from .layout import PROBES_CSV, RESULT_H5, RUN_JSON
+from .layout import ENERGY_CSV, PROBES_CSV, RESULT_H5, RUN_JSON
 
 
 def _require(path: Path) -> Path:
@@ -22,7 +22,19 @@ def read_probes(out_dir: str | os.PathLike) -> tuple[list[str], np.ndarray]:
 
     A last line left incomplete by a killed writer is ignored.
     """
-    path = _require(Path(out_dir) / PROBES_CSV)
+    return _read_table(_require(Path(out_dir) / PROBES_CSV))
+
+
+def read_energy(out_dir: str | os.PathLike) -> tuple[list[str], np.ndarray] | None:
+    """Column names and rows of steps_energy.csv (the energy account, core/energy.py), None where the run has
+    none (a run of an older version, or one stopped before its first instant)."""
+    path = Path(out_dir) / ENERGY_CSV
+    if not path.is_file():
+        return None
+    return _read_table(path)
+
+
+def _read_table(path: Path) -> tuple[list[str], np.ndarray]:
     with open(path, encoding="utf-8", newline="") as fh:
         text = fh.read()
     lines = text.split("\n")
