@@ -68,6 +68,12 @@ class FluidModel:
     speed_limit: float = 5.0          # a fluid speed above speed_limit * max(speed_scale, moving sets' speed) stops
 
 
+# the part of a projection's leftover flow into a fixed wall that the next steps relax rather than stop at once,
+# as a fraction of the speed scale: what alternates at rest (the still tank's corners, 1e-6 of it) is relaxed like
+# the divergence, an impact's flow into the wall is not (the draft baffle's water went through the floor with no cap)
+WALL_RESIDUE = 0.01
+
+
 def _fluid_stencils(x, boundaries, radius):
     ff = neighbour_lists(x, radius)
     fb = [neighbour_lists(x, radius, b.x) for b in boundaries]
@@ -307,8 +313,11 @@ class FluidSolver:
             for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
                 op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
             for b, lists, om in zip(B, bf, omega):
-                if not b.moving:   # only the flow away from the wall: what goes into it is stopped every step
-                    b.leftover = np.minimum(normal_flux(b.x, b.u_end, b.normal, xs, v_new, om, *lists), 0.0)
+                if not b.moving:
+                    # the flow away from the wall, and into it no more than the projection's own residue at rest
+                    # (WALL_RESIDUE of the speed scale): an impact's flow into a wall is stopped within the step
+                    cap = WALL_RESIDUE * m.speed_scale * np.sqrt(b.vol)
+                    b.leftover = np.minimum(normal_flux(b.x, b.u_end, b.normal, xs, v_new, om, *lists), cap)
         x_new = self.x + 0.5 * dt * (self.v + v_new)
         for b, lists in zip(B, bf):
             b.force = pressure_forces(b.x, b.p, b.vol, xs, p_f, self.vol, *lists, h)
