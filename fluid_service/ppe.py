@@ -213,6 +213,23 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, L, consi
                     value = 2.0 * vol_k[b] * (dx * grad_k[j, 0] + dy * grad_k[j, 1]) / (dx * dx + dy * dy + eta2)
                     mx -= value * dx
                     my -= value * dy
+        # the share of the correction the row takes: all of it, unless that would make a pair's weight negative
+        # (an off-diagonal entry positive: the row would no longer be an M-matrix row); not in still water
+        share = 1.0
+        if consistent:
+            for k in range(sets):
+                off, nb_k, grad_k, pos_k, vol_k = offsets[k], nbrs[k], grad[k], pos_s[k], vol_s[k]
+                for j in range(off[a], off[a + 1]):
+                    b = nb_k[j]
+                    dx = xa - pos_k[b, 0]
+                    dy = ya - pos_k[b, 1]
+                    gx = grad_k[j, 0]
+                    gy = grad_k[j, 1]
+                    value = 2.0 * vol_k[b] * (dx * gx + dy * gy) / (dx * dx + dy * dy + eta2)
+                    corr = -vol_k[b] * (mx * (L[a, 0, 0] * gx + L[a, 0, 1] * gy)
+                                        + my * (L[a, 1, 0] * gx + L[a, 1, 1] * gy))
+                    if corr > 0.0 and value + share * corr > 0.0:
+                        share = -value / corr
         m = indptr[a]
         total = 0.0
         for k in range(sets):
@@ -227,7 +244,7 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, L, consi
                 if consistent:   # less m_a . (V_b L_a gradW_ab), the pair's part of m_a . (corrected grad P)_a
                     cx = L[a, 0, 0] * gx + L[a, 0, 1] * gy
                     cy = L[a, 1, 0] * gx + L[a, 1, 1] * gy
-                    value -= vol_k[b] * (mx * cx + my * cy)
+                    value -= share * vol_k[b] * (mx * cx + my * cy)
                 total += value
                 indices[m] = set_start[k] + b
                 data[m] = value * alpha[a]
@@ -258,7 +275,10 @@ def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, correctio
     then exact (zero) for every linear field whatever its support, where Eq. 12's is only where the support is
     symmetric: next to a free surface Eq. 12 takes the hydrostatic field for a curved one, and its solution
     accelerates the surface rows (docs/method-notes.md, "Consistent Laplacian"). Same stencil; in a full,
-    symmetric support m_a vanishes and the row is Eq. 12's.
+    symmetric support m_a vanishes and the row is Eq. 12's. Where the full correction would make a pair's weight
+    negative (a positive off-diagonal entry: the row no longer an M-matrix row, as at the foot of the baffle, where
+    the fluid's corner between floor and structure blew up at the surge's impact), the row takes the largest share
+    of it that keeps every weight non-negative; the still tank's rows take all of it.
 
     Returns (indptr, indices, data, diagonal, where each row's diagonal entry is). The diagonal is minus the sum
     of the row's unweighted entries, 0 for a row without neighbours (the caller gives those the mean, as

@@ -177,11 +177,12 @@ class PerTime:
     speed scale (sqrt(2 g H), the fastest prescribed wall) and the fastest particle's speed: the shift per unit of
     time does not depend on the step, as with PerTravel, but a fluid slower than its speed scale (at rest, or
     sloshing) keeps being shifted as the scale says. Equal to the per-step shift at CFL-limited steps of the default
-    CFL 0.25 in a flow at least as fast as its scale; half of it at half that CFL."""
+    CFL 0.25 in a flow at least as fast as its scale; half of it at half that CFL. A scene without a speed scale (no
+    gravity, no moving wall) is shifted as PerTravel."""
 
     def __init__(self, base, speed):
-        if not speed > 0.0:
-            raise ValueError(f"shifting per time needs a positive speed scale, got {speed!r}")
+        if not (speed >= 0.0 and math.isfinite(speed)):
+            raise ValueError(f"shifting per time needs a speed scale >= 0, got {speed!r}")
         self.base = base
         self.speed = float(speed)
         self.name = f"{base.name} per time"
@@ -189,4 +190,6 @@ class PerTime:
 
     def displacement(self, rbar, n_neighbours, cls, normal, h, travel=None, eps=None, dt=None):
         factor = max(dt * self.speed, travel) / (REFERENCE_TRAVEL * h)
+        if not factor > 0.0:   # no speed scale and a fluid at rest: nothing to shift
+            return np.zeros_like(rbar)
         return self.base.displacement(rbar, n_neighbours, cls, normal, h, eps=self.base.eps * factor)

@@ -74,6 +74,20 @@ class FluidModel:
 WALL_RESIDUE = 0.01
 
 
+# pressure_gradient = "blended": the weight of Eq. 8 rises from 0 to 1 as the pressure goes from BLEND_LOW to
+# BLEND_HIGH times the scene's hydrostatic scale (still water reaches 1 at the floor of its deepest point)
+BLEND_LOW = 1.5
+BLEND_HIGH = 3.0
+
+
+def blend_weights(p, hydrostatic: float) -> np.ndarray:
+    """Per particle, the share of Eq. 8 in the blended pressure gradient (0 where hydrostatic <= 0)."""
+    if not hydrostatic > 0.0:
+        return np.zeros(len(p))
+    s = np.clip((p / hydrostatic - BLEND_LOW) / (BLEND_HIGH - BLEND_LOW), 0.0, 1.0)
+    return 0.5 * (1.0 - np.cos(np.pi * s))
+
+
 def _fluid_stencils(x, boundaries, radius):
     ff = neighbour_lists(x, radius)
     fb = [neighbour_lists(x, radius, b.x) for b in boundaries]
@@ -509,11 +523,23 @@ class FluidSolver:
         if self.model.negative_pressure == "zero":   # the water holds no tension: below 0 it pulls nothing
             p_f = np.maximum(p_f, 0.0)
         pressures = [p_f] + [b.p for b in self.boundaries]
+        form = self.model.pressure_gradient
+        if form == "blended":
+            symmetric = np.zeros_like(xs)
         for x_b, vol_b, offsets, nbrs, grad, p_b in _each(S, pressures):
-            if self.model.pressure_gradient == "difference":
+            if form in ("difference", "blended"):
                 op.scalar_gradient(xs, p_f, L, x_b, p_b, vol_b, offsets, nbrs, grad, grad_p)
-            else:
+            if form == "symmetric":
                 op.pressure_gradient(xs, p_f, x_b, p_b, vol_b, offsets, nbrs, grad, grad_p)
+            elif form == "blended":
+                op.pressure_gradient(xs, p_f, x_b, p_b, vol_b, offsets, nbrs, grad, symmetric)
+        if form == "blended":
+            # Eq. 8 where the pressure stands well above the scene's hydrostatic scale rho g H = rho U^2 / 2 (an
+            # impact's spike: its pairs repel and conserve momentum), the difference form where it does not (exact
+            # for the hydrostatic field next to a free surface), a cosine ramp between BLEND_LOW and BLEND_HIGH
+            hydrostatic = 0.5 * self.model.density * self.model.speed_scale ** 2
+            weight = blend_weights(p_f, hydrostatic)
+            grad_p += weight[:, None] * (symmetric - grad_p)
         return grad_p
 
     def _classify_and_shift(self, x, v, p, radius, dt):

@@ -230,7 +230,7 @@ class Fluid(Strict):
     # and their full shift pushes them up (docs/method-notes.md, "Fluid": the hydrostatic tank with 1 and 2)
     near_surface_radius: Annotated[float, Field(ge=1.0, le=2.0)] = 2.0
     kernel_correction: bool = True  # Eq. 13-14
-    pressure_gradient: Literal["difference", "symmetric"] = "difference"
+    pressure_gradient: Literal["difference", "symmetric", "blended"] = "difference"
     # PPE rows: Eq. 12 as written, or less their error on linear fields (exact for a hydrostatic field next to a
     # free surface, where Eq. 12's truncated rows are not; docs/method-notes.md, "Consistent Laplacian")
     laplacian: Literal["standard", "consistent"] = "consistent"

@@ -80,5 +80,7 @@ def test_the_shift_per_time_is_the_per_step_one_at_the_reference_step_and_half_a
     # a flow faster than the scale: its own travel, as PerTravel
     assert np.allclose(per_time.displacement(rbar, n, None, None, h, travel=REFERENCE_TRAVEL * h, dt=dt / 4),
                        per_step)
-    with pytest.raises(ValueError, match="positive speed scale"):
-        PerTime(StandardShifting(0.1), 0.0)
+    # without a speed scale, the shift follows the travel alone
+    assert not PerTime(StandardShifting(0.1), 0.0).displacement(rbar, n, None, None, h, travel=0.0, dt=dt).any()
+    with pytest.raises(ValueError, match="speed scale >= 0"):
+        PerTime(StandardShifting(0.1), -1.0)

@@ -464,26 +464,38 @@ def _corrections(fluid, sets, vols, lists, grads):
     return invert_moments(M)[0]
 
 
-def test_the_consistent_rows_are_exact_for_linear_fields_where_eq12_is_not():
-    # a jittered water block on a floor, open above: the rows next to the free surface have truncated supports
+def _open_block(jitter):
+    # a water block on a floor, open above: the rows next to the free surface have truncated supports
     rng = np.random.default_rng(11)
     dx = 0.05
     h = 1.2 * dx
     fluid = lattice_block((0.0, 0.0), (1.0, 0.5), dx)
-    fluid = fluid + 0.15 * dx * rng.uniform(-1, 1, fluid.shape)
+    fluid = fluid + jitter * dx * rng.uniform(-1, 1, fluid.shape)
     wall = lattice_block((-0.15, -0.15), (1.15, 0.0), dx)
-    sets, vols = [fluid, wall], [np.full(len(fluid), dx * dx), np.full(len(wall), dx * dx)]
+    return dx, h, [fluid, wall], [np.full(len(fluid), dx * dx), np.full(len(wall), dx * dx)]
+
+
+def test_the_consistent_rows_are_exact_for_linear_fields_where_eq12_is_not():
+    dx, h, sets, vols = _open_block(0.0)
+    fluid = sets[0]
     alpha = np.ones(len(fluid))
     field = np.concatenate([3.0 + 2.0 * s[:, 0] - 7.0 * s[:, 1] for s in sets])   # linear everywhere
     standard, lists, grads = _rows(fluid, sets, vols, h, alpha)
     L = _corrections(fluid, sets, vols, lists, grads)
     consistent, _, _ = _rows(fluid, sets, vols, h, alpha, correction=L)
-    surface = fluid[:, 1] > 0.5 - 2 * h
+    # the rows below the top one and away from the block's open sides (the top row and the sides are the free
+    # surface, P = 0 rows in a step; their half supports would take a weight below zero)
+    below = (fluid[:, 1] < 0.5 - dx) & (fluid[:, 0] > dx) & (fluid[:, 0] < 1.0 - dx)
+    surface = below & (fluid[:, 1] > 0.5 - 2 * h)
     scale = np.abs(standard.diagonal()).max() * 7.0 * dx
-    assert np.abs(consistent @ field).max() < 1e-11 * scale
+    assert np.abs(consistent @ field)[below].max() < 1e-11 * scale
     assert np.abs(standard @ field)[surface].max() > 1e-2 * scale     # Eq. 12 takes it for a curved field
-    # the same stencil; in the full, symmetric supports of an undisturbed lattice the rows are Eq. 12's
+    # the same stencil, and still an M-matrix: no positive entry off the diagonal
     assert np.array_equal(standard.indptr, consistent.indptr) and np.array_equal(standard.indices, consistent.indices)
+    off = consistent.copy()
+    off.setdiag(0.0)
+    assert off.data.max() <= 1e-12 * np.abs(off.data).max()
+    # in the full, symmetric supports of an undisturbed lattice the rows are Eq. 12's
     lattice = lattice_block((0.0, 0.0), (1.0, 1.0), dx)
     inner = inside_box(lattice, (3 * dx, 3 * dx), (1 - 3 * dx, 1 - 3 * dx))
     vol = [np.full(len(lattice), dx * dx)]
@@ -492,6 +504,22 @@ def test_the_consistent_rows_are_exact_for_linear_fields_where_eq12_is_not():
                         correction=_corrections(lattice, [lattice], vol, lists, grads))
     diff = abs(plain - exact).tocsr()
     assert np.abs(diff[np.nonzero(inner)[0]].data).max(initial=0.0) < 1e-9 * np.abs(plain.data).max()
+
+
+def test_on_a_disordered_cloud_the_consistent_rows_stay_m_matrix_rows_and_are_exact_where_they_can_be():
+    dx, h, sets, vols = _open_block(0.15)
+    fluid = sets[0]
+    alpha = np.ones(len(fluid))
+    field = np.concatenate([3.0 + 2.0 * s[:, 0] - 7.0 * s[:, 1] for s in sets])
+    _, lists, grads = _rows(fluid, sets, vols, h, alpha)
+    consistent, _, _ = _rows(fluid, sets, vols, h, alpha, correction=_corrections(fluid, sets, vols, lists, grads))
+    off = consistent.copy()
+    off.setdiag(0.0)
+    assert off.data.max() <= 1e-12 * np.abs(off.data).max()
+    residual = np.abs(consistent @ field) / (np.abs(consistent.diagonal()) * 7.0 * dx)
+    # most rows take the whole correction (exact); the others only the share that keeps them M-matrix rows
+    below = (fluid[:, 1] < 0.5 - 1.5 * dx) & (fluid[:, 0] > 1.5 * dx) & (fluid[:, 0] < 1.0 - 1.5 * dx)
+    assert (residual[below] < 1e-11).mean() > 0.8
 
 
 def test_a_correction_of_the_wrong_size_is_refused():
