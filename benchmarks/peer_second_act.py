@@ -8,8 +8,8 @@ PySPH: its example `pysph.examples.dam_break_2d` (column 1 m x 2 m at the left o
 as the project's column L x 2L in a tank 4L long) with `--dx 1/N` for N particles across the column (its module
 constants dx, h, m set from that spacing first, as benchmarks/peer_pysph.py does), to t* = 8 (1.806 s), particle
 positions saved at every 0.25 of t*. This project: `sphfsi run cases/dam_break.toml --set numerics.dx=L/N`
-to t* = 8 (0.70 s) with the domain's top raised to 2 m and particles leaving it removed, the frames of result.h5
-(every 0.01 s) read at the same instants (the nearest frame).
+to t* = 8 (0.70 s; the case's tank is 4L high and spray leaving the domain above it is removed), the frames of
+result.h5 (every 0.01 s) read at the same instants (the nearest frame).
 
 Measures, all lengths over the column width L (particles of a spray with fewer than two neighbours within 1.5
 spacings are left out of the heights, so that one droplet does not set them):
@@ -46,22 +46,33 @@ T_STARS = np.round(np.arange(0.0, T_STAR_END + 1e-9, 0.25), 2)
 REFERENCE_DIR = ROOT / "validation" / "reference_data"
 MEASURES = ("front", "runup_right", "runup_left", "x_c", "y_c")
 
-# run inside the PySPH venv: argv = out.npz dx t*,t*,... then the example's own options
+# run inside the PySPH venv: argv = dx t*,t*,... then the example's own options (its output files are collected
+# by COLLECTOR, also after a run that died)
 DRIVER = r'''
+import sys
+import numpy as np
+import pysph.examples.dam_break_2d as db
+
+dx, tstars = float(sys.argv[1]), [float(v) for v in sys.argv[2].split(",")]
+factor = np.sqrt(2.0 * db.g / db.fluid_column_width)
+db.dx, db.h, db.m = dx, db.hdx * dx, dx * dx * db.ro
+app = db.DamBreak2D()
+app.setup(sys.argv[3:])
+app.solver.set_output_at_times([ts / factor for ts in tstars])
+app.solve()
+'''
+
+# argv = out.npz output_dir: the particle positions of every output file, t* of each
+COLLECTOR = r'''
 import sys
 import numpy as np
 import pysph.examples.dam_break_2d as db
 from pysph.solver.utils import get_files, load
 
-out_npz, dx, tstars = sys.argv[1], float(sys.argv[2]), [float(v) for v in sys.argv[3].split(",")]
+out_npz, out_dir = sys.argv[1], sys.argv[2]
 factor = np.sqrt(2.0 * db.g / db.fluid_column_width)
-db.dx, db.h, db.m = dx, db.hdx * dx, dx * dx * db.ro
-app = db.DamBreak2D()
-app.setup(sys.argv[4:])
-app.solver.set_output_at_times([ts / factor for ts in tstars])
-app.solve()
 out = {}
-for k, fname in enumerate(get_files(app.output_dir)):
+for k, fname in enumerate(get_files(out_dir)):
     data = load(fname)
     fluid, boundary = data["arrays"]["fluid"], data["arrays"]["boundary"]
     out[f"t_{k}"] = np.array([data["solver_data"]["t"] * factor])
@@ -89,20 +100,27 @@ def heights(x, y, left, right, floor, dx, L):
             "x_c": (x.mean() - left) / L, "y_c": (y.mean() - floor) / L}
 
 
-def run_peer(venv: Path, scheme: str, across: int, out: Path) -> list[dict]:
-    driver = venv / "peer_second_act.py"
-    if not driver.exists() or driver.read_text() != DRIVER:
-        driver.write_text(DRIVER)
+def run_peer(venv: Path, scheme: str, across: int, out: Path):
+    """PySPH's run to t* = 8 and the measures of its snapshots; returns (rows, seconds, how it ended). A run that
+    dies on the way (its WCSPH at 40 across segfaulted past t* = 5.75) keeps the snapshots it wrote."""
+    for name, text in (("peer_second_act.py", DRIVER), ("peer_collect.py", COLLECTOR)):
+        script = venv / name
+        if not script.exists() or script.read_text() != text:
+            script.write_text(text)
     out.mkdir(parents=True, exist_ok=True)
     npz = out / "snapshots.npz"
     dx = 1.0 / across
     tf = T_STAR_END / math.sqrt(2.0 * G / 1.0)
-    cmd = [str(_python(venv)), str(driver), str(npz), repr(dx), ",".join(f"{t:g}" for t in T_STARS),
+    cmd = [str(_python(venv)), str(venv / "peer_second_act.py"), repr(dx), ",".join(f"{t:g}" for t in T_STARS),
            "--scheme", scheme, "--dx", repr(dx), "--tf", repr(tf), "--pfreq", "1000000", "-d", str(out / "out"), "-q"]
     t0 = time.perf_counter()
     r = subprocess.run(cmd, env=_pysph_env(venv, 1), capture_output=True, text=True, cwd=out)
-    if r.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)}: exit {r.returncode}: {r.stdout[-1500:]} {r.stderr[-2500:]}")
+    seconds = time.perf_counter() - t0
+    ended = "completed" if r.returncode == 0 else f"died with exit {r.returncode}"
+    c = subprocess.run([str(_python(venv)), str(venv / "peer_collect.py"), str(npz), str(out / "out")],
+                       env=_pysph_env(venv, 1), capture_output=True, text=True, cwd=out)
+    if c.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: {ended}: {r.stderr[-1500:]}; collecting: {c.stderr[-1500:]}")
     data = np.load(npz)
     bx, by, fx0, fy0 = data["bx"], data["by"], data["fx0"], data["fy0"]
     left = 0.5 * (bx[bx < fx0.min()].max() + fx0.min())
@@ -114,7 +132,7 @@ def run_peer(venv: Path, scheme: str, across: int, out: Path) -> list[dict]:
         m = heights(data[f"x_{k}"], data[f"y_{k}"], left, right, floor, dx, 1.0)
         rows.append({"t_star": float(data[f"t_{k}"][0]), **m})
         k += 1
-    return rows, time.perf_counter() - t0
+    return rows, seconds, ended
 
 
 def run_project(across: int, out: Path) -> tuple[list[dict], float]:
@@ -123,8 +141,7 @@ def run_project(across: int, out: Path) -> tuple[list[dict], float]:
     t_end = T_STAR_END / math.sqrt(2.0 * G / L_PROJECT)
     cmd = [sys.executable, "-m", "sphfsi", "run", "cases/dam_break.toml", "--out", str(out), "--overwrite", "--quiet",
            "--threads", "1", "--transport", "inprocess", "--set", f"numerics.dx={dx!r}",
-           "--set", f"case.end_time={t_end!r}", "--set", "fluid.domain.min=[-0.05, -0.05]",
-           "--set", "fluid.domain.max=[0.65, 2.0]", "--set", "fluid.domain.leaving=remove"]
+           "--set", f"case.end_time={t_end!r}"]
     t0 = time.perf_counter()
     r = subprocess.run(cmd, env=_clean_env(), capture_output=True, text=True, cwd=ROOT)
     elapsed = time.perf_counter() - t0
@@ -142,13 +159,14 @@ def run_project(across: int, out: Path) -> tuple[list[dict], float]:
     return rows, elapsed
 
 
-def write_reference(rows, scheme, across, venv):
+def write_reference(rows, scheme, across, ended):
     REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
     path = REFERENCE_DIR / f"dam_break_second_act_pysph_{scheme}_{across}.csv"
     with open(path, "w", newline="") as f:
         f.write(f"# PySPH 1.0b2, pysph.examples.dam_break_2d --scheme {scheme} --dx {1.0 / across!r} (column 1 m x 2 m,"
-                f" tank 4 m long), to t* 8; written by benchmarks/peer_second_act.py (this project's measures of its"
-                f" particle positions, lengths over the column width)\n")
+                f" tank 4 m long and high), asked for t* 8, {ended} (its last snapshot at t* {rows[-1]['t_star']:.2f});"
+                f" written by benchmarks/peer_second_act.py (this project's measures of its particle positions,"
+                f" lengths over the column width)\n")
         w = csv.DictWriter(f, fieldnames=["t_star", *MEASURES])
         w.writeheader()
         for r in rows:
@@ -179,10 +197,11 @@ def main(argv=None) -> int:
             build_venv(venv)
         for n in across:
             for scheme in schemes:
-                rows, seconds = run_peer(venv, scheme, n, work / f"pysph_{scheme}_{n}")
-                write_reference(rows, scheme, n, venv)
-                results[f"pysph-{scheme}-{n}"] = {"rows": rows, "seconds": seconds}
-                print(f"pysph {scheme} {n} across: {seconds:.0f} s", flush=True)
+                rows, seconds, ended = run_peer(venv, scheme, n, work / f"pysph_{scheme}_{n}")
+                write_reference(rows, scheme, n, ended)
+                results[f"pysph-{scheme}-{n}"] = {"rows": rows, "seconds": seconds, "ended": ended}
+                print(f"pysph {scheme} {n} across: {seconds:.0f} s, {ended} at t* {rows[-1]['t_star']:.2f}",
+                      flush=True)
     else:
         for n in across:
             for scheme in schemes:
@@ -191,11 +210,11 @@ def main(argv=None) -> int:
                     with open(path) as f:
                         rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(
                             line for line in f if not line.startswith("#"))]
-                    results[f"pysph-{scheme}-{n}"] = {"rows": rows, "seconds": None}
+                    results[f"pysph-{scheme}-{n}"] = {"rows": rows, "seconds": None, "ended": None}
     if not args.skip_project:
         for n in across:
             rows, seconds = run_project(n, work / f"sphfsi_{n}")
-            results[f"sphfsi-{n}"] = {"rows": rows, "seconds": seconds}
+            results[f"sphfsi-{n}"] = {"rows": rows, "seconds": seconds, "ended": "completed"}
             print(f"sphfsi {n} across: {seconds:.0f} s", flush=True)
     lines = [f"# The dam break's second act beside PySPH 1.0b2 ({time.strftime('%Y-%m-%d %H:%M')})", "",
              f"`python benchmarks/peer_second_act.py --across {args.across} --schemes {args.schemes}`: measures at "
@@ -213,7 +232,7 @@ def main(argv=None) -> int:
     text = "\n".join(lines) + "\n"
     (ROOT / "benchmarks" / "results" / "peer_second_act.md").write_text(text)
     record_result("peer_second_act", {"across": across, "schemes": schemes,
-                                      "results": {k: {"seconds": v["seconds"], "rows": v["rows"]}
+                                      "results": {k: {"seconds": v["seconds"], "ended": v["ended"], "rows": v["rows"]}
                                                   for k, v in results.items()}})
     print(text)
     return 0

@@ -35,9 +35,9 @@ class FluidProbes:
                 for _, p in self.items]
 
     # a particle on the floor is part of the water's front when at least this many fluid particles lie within
-    # 1.5 spacings of it: a droplet skating ahead on the floor (its only neighbours the wall's) is not, where a
-    # film one particle thick is (its neighbours behind and above it)
-    FRONT_NEIGHBOURS = 2
+    # 1.5 spacings of it: a droplet skating ahead on the floor (its only neighbours the wall's) is not, where the
+    # tip of a film one particle thick is (its neighbour behind it)
+    FRONT_NEIGHBOURS = 1
 
     def _front(self, solver, probe) -> float:
         # leading edge of the water touching the floor: splash particles and lone droplets do not count
@@ -47,7 +47,7 @@ class FluidProbes:
             return float("nan")
         offsets, _ = neighbour_lists(solver.x[on_floor], 1.5 * self.dx, solver.x)
         # each floor particle finds itself among the fluid particles: one more than its neighbours
-        body = on_floor[np.diff(offsets) > self.FRONT_NEIGHBOURS]
+        body = on_floor[np.diff(offsets) >= 1 + self.FRONT_NEIGHBOURS]
         if not len(body):
             return float("nan")
         return float(solver.x[body, 0].max() + 0.5 * self.dx - probe.origin)

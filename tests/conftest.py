@@ -22,7 +22,7 @@ def coarse_plate_run(tmp_path_factory) -> runs.Run:
 
 @pytest.fixture(scope="session")
 def coarse_tank_run(tmp_path_factory) -> runs.Run:
-    """`sphfsi run` of the hydrostatic tank, dx = 0.025 m (20 particles over the 0.5 m depth), 2 s."""
+    """`sphfsi run` of the hydrostatic tank, dx = 0.025 m (20 particles over the 0.5 m depth), 5 s."""
     return runs.tank_run(tmp_path_factory.mktemp("tank") / "tank")
 
 

@@ -238,7 +238,7 @@ class Fluid(Strict):
     # the last projection's leftover divergence removed over tau = divergence_relaxation h / U (U the larger of the
     # fastest fluid speed and the scene's speed scale) rather than within each step, where it would put
     # leftover / dt into the pressure; 0: within each step (Eq. 17 as written; docs/method-notes.md)
-    divergence_relaxation: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
+    divergence_relaxation: Annotated[float, Field(ge=0.0, le=100.0)] = 0.25
     # the dry wall above the waterline in the particle classes, surface normals and shift, or only the wetted
     # walls (as the PPE's div r sees them): with it, the shift pushes the water at a side wall away from it
     dry_wall: Literal["included", "excluded"] = "excluded"
@@ -365,8 +365,8 @@ class Probe(Strict):
 
     body = "solid": a material point; columns <name>_x, <name>_y are its displacement from its start.
     body = "fluid", quantity = "front": the leading edge of the fluid along a floor; column <name>_x is the
-        largest x + dx/2 of the fluid particles within `height` of the floor at y = floor that have at least two
-        fluid particles within 1.5 dx (a droplet skating ahead is not the front), minus `origin`.
+        largest x + dx/2 of the fluid particles within `height` of the floor at y = floor that have another fluid
+        particle within 1.5 dx (a droplet skating ahead is not the front), minus `origin`.
     body = "fluid", quantity = "pressure": the pressure at `position` (Shepard average of fluid and wall
         particles); column <name>_p."""
     body: Literal["solid", "fluid"]

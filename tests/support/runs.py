@@ -10,7 +10,7 @@ from support.paths import DAM, GATE, PLATE, TANK
 # the oscillating plate at 8 particles through its thickness, 0.3 s (over one period)
 COARSE_PLATE = ("numerics.dx=0.0025", "case.end_time=0.3")
 # the hydrostatic tank at 20 particles over its depth, 2 s
-COARSE_TANK = ("numerics.dx=0.025",)
+COARSE_TANK = ("numerics.dx=0.025", "case.end_time=5")
 # the dam break at 20 particles across the water column
 COARSE_DAM = ("numerics.dx=0.0073",)
 # the coupled gate's first 10 ms
