@@ -177,6 +177,22 @@ def _sort_row(indices, data, lo, hi):
         data[m + 1] = v
 
 
+@nb.njit(cache=True, inline="always")
+def _pair_entry(xa, ya, pos_b, vol_b, b, grad, j, eta2, L, a, mx, my):
+    """Pair j (particle b of a source set) of query particle a at (xa, ya): Eq. 12's entry
+    2 V_b (r_ab . gradW_ab) / (r_ab^2 + eta^2) (= -k_ab <= 0), r_ab, and the consistent rows' correction of it,
+    -V_b m . (L_a gradW_ab) for the first moment m = (mx, my)."""
+    dx = xa - pos_b[b, 0]
+    dy = ya - pos_b[b, 1]
+    gx = grad[j, 0]
+    gy = grad[j, 1]
+    value = 2.0 * vol_b[b] * (dx * gx + dy * gy) / (dx * dx + dy * dy + eta2)
+    corr = 0.0
+    if mx != 0.0 or my != 0.0:
+        corr = -vol_b[b] * (mx * (L[a, 0, 0] * gx + L[a, 0, 1] * gy) + my * (L[a, 1, 0] * gx + L[a, 1, 1] * gy))
+    return value, dx, dy, corr
+
+
 @nb.njit(cache=True, parallel=True, nogil=True)
 def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, L, consistent):
     n = pos_a.shape[0]
@@ -205,12 +221,9 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, L, consi
         my = 0.0
         if consistent:
             for k in range(sets):
-                off, nb_k, grad_k, pos_k, vol_k = offsets[k], nbrs[k], grad[k], pos_s[k], vol_s[k]
-                for j in range(off[a], off[a + 1]):
-                    b = nb_k[j]
-                    dx = xa - pos_k[b, 0]
-                    dy = ya - pos_k[b, 1]
-                    value = 2.0 * vol_k[b] * (dx * grad_k[j, 0] + dy * grad_k[j, 1]) / (dx * dx + dy * dy + eta2)
+                for j in range(offsets[k][a], offsets[k][a + 1]):
+                    value, dx, dy, _ = _pair_entry(xa, ya, pos_s[k], vol_s[k], nbrs[k][j], grad[k], j, eta2,
+                                                   L, a, 0.0, 0.0)
                     mx -= value * dx
                     my -= value * dy
         # the share of the correction the row takes: all of it, unless that would make a pair's weight negative
@@ -218,33 +231,19 @@ def _laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, L, consi
         share = 1.0
         if consistent:
             for k in range(sets):
-                off, nb_k, grad_k, pos_k, vol_k = offsets[k], nbrs[k], grad[k], pos_s[k], vol_s[k]
-                for j in range(off[a], off[a + 1]):
-                    b = nb_k[j]
-                    dx = xa - pos_k[b, 0]
-                    dy = ya - pos_k[b, 1]
-                    gx = grad_k[j, 0]
-                    gy = grad_k[j, 1]
-                    value = 2.0 * vol_k[b] * (dx * gx + dy * gy) / (dx * dx + dy * dy + eta2)
-                    corr = -vol_k[b] * (mx * (L[a, 0, 0] * gx + L[a, 0, 1] * gy)
-                                        + my * (L[a, 1, 0] * gx + L[a, 1, 1] * gy))
+                for j in range(offsets[k][a], offsets[k][a + 1]):
+                    value, _, _, corr = _pair_entry(xa, ya, pos_s[k], vol_s[k], nbrs[k][j], grad[k], j, eta2,
+                                                    L, a, mx, my)
                     if corr > 0.0 and value + share * corr > 0.0:
                         share = -value / corr
         m = indptr[a]
         total = 0.0
         for k in range(sets):
-            off, nb_k, grad_k, pos_k, vol_k = offsets[k], nbrs[k], grad[k], pos_s[k], vol_s[k]
-            for j in range(off[a], off[a + 1]):
-                b = nb_k[j]
-                dx = xa - pos_k[b, 0]
-                dy = ya - pos_k[b, 1]
-                gx = grad_k[j, 0]
-                gy = grad_k[j, 1]
-                value = 2.0 * vol_k[b] * (dx * gx + dy * gy) / (dx * dx + dy * dy + eta2)
+            for j in range(offsets[k][a], offsets[k][a + 1]):
+                b = nbrs[k][j]
+                value, _, _, corr = _pair_entry(xa, ya, pos_s[k], vol_s[k], b, grad[k], j, eta2, L, a, mx, my)
                 if consistent:   # less m_a . (V_b L_a gradW_ab), the pair's part of m_a . (corrected grad P)_a
-                    cx = L[a, 0, 0] * gx + L[a, 0, 1] * gy
-                    cy = L[a, 1, 0] * gx + L[a, 1, 1] * gy
-                    value -= share * vol_k[b] * (mx * cx + my * cy)
+                    value += share * corr
                 total += value
                 indices[m] = set_start[k] + b
                 data[m] = value * alpha[a]

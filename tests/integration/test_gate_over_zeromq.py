@@ -114,6 +114,14 @@ def test_in_process_transport_gives_the_same_probes(zmq_run, inprocess_run):
     assert (zmq_run.out / "probes.csv").read_bytes() == (inprocess_run.out / "probes.csv").read_bytes()
 
 
+def test_in_process_transport_gives_the_same_energy_account(zmq_run, inprocess_run):
+    # the energy columns ride with the probe rows: both participants' account, byte for byte
+    energy = [(run.out / "steps_energy.csv").read_bytes() for run in (zmq_run, inprocess_run)]
+    assert energy[0] == energy[1]
+    header = energy[0].decode().splitlines()[0].split(",")
+    assert {"fluid_kinetic", "fluid_interface_work", "solid_strain", "solid_interface_work", "rise"} <= set(header)
+
+
 @KINDS
 def test_in_process_coupler_makes_the_same_calls(zmq_info, inprocess_run, kind):
     # the coupler made the same calls, timed in both

@@ -84,3 +84,19 @@ def test_the_shift_per_time_is_the_per_step_one_at_the_reference_step_and_half_a
     assert not PerTime(StandardShifting(0.1), 0.0).displacement(rbar, n, None, None, h, travel=0.0, dt=dt).any()
     with pytest.raises(ValueError, match="speed scale >= 0"):
         PerTime(StandardShifting(0.1), -1.0)
+
+
+def test_the_front_is_the_waters_leading_edge_not_a_droplet_skating_ahead():
+    from types import SimpleNamespace
+
+    from sphfsi.fluid_service.participant import FluidProbes
+    case, _ = load_case(CASES / "dam_break.toml", ["numerics.dx=0.01"])
+    probes = FluidProbes(case)
+    probe = case.probes["front"]
+    dx = 0.01
+    film = np.array([[0.005 + k * dx, 0.005] for k in range(20)])   # a film one particle thick
+    droplet = np.array([[0.4, 0.005]])                                 # alone, ten spacings ahead
+    solver = SimpleNamespace(x=np.concatenate([film, droplet]), cls=np.zeros(21, dtype=np.int8))
+    assert probes._front(solver, probe) == pytest.approx(film[-1, 0] + 0.5 * dx)
+    solver = SimpleNamespace(x=film, cls=np.zeros(20, dtype=np.int8))
+    assert probes._front(solver, probe) == pytest.approx(film[-1, 0] + 0.5 * dx)

@@ -1,6 +1,7 @@
 """The dam break: the energy of the inviscid collapse and the surge front, on the coarse run made once per session
 (tests/conftest.py); the front against the inviscid MPS result of Koshizuka & Oka, their experiment beside it; the
 default resolution is marked `validation`."""
+import csv
 import math
 
 import h5py
@@ -13,12 +14,9 @@ from support.paths import DAM
 
 @pytest.fixture(scope="module")
 def energy(coarse_dam_break_run):
-    """Kinetic plus potential energy of the fluid in each frame."""
-    with h5py.File(coarse_dam_break_run.out / "result.h5", "r") as f:
-        frames = [f["frames"][k]["fluid"] for k in sorted(f["frames"])]
-        vol = 0.0073 ** 2
-        return [0.5 * 1000 * vol * (fr["velocity"][:] ** 2).sum() + 1000 * 9.81 * vol * fr["position"][:, 1].sum()
-                for fr in frames]
+    """The run's energy account (steps_energy.csv): rows of floats by column."""
+    with open(coarse_dam_break_run.out / "steps_energy.csv") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 @pytest.fixture(scope="module")
@@ -28,12 +26,20 @@ def front(coarse_dam_break_run):
 
 
 def test_dam_break_never_gains_energy(energy):
-    # an inviscid collapse turns potential into kinetic energy; the scheme may dissipate a little, never gain
-    assert max(energy) <= energy[0] * 1.001
+    # an inviscid collapse turns potential into kinetic energy, the impact on the far wall and the breaking wave
+    # dissipate: the total never stands above its start, and never rises from its lowest by more than 0.5 % of the
+    # energy scale (measured at 20 across: 0.22 %, at the impact)
+    e0 = energy[0]["total"]
+    assert max(r["total"] for r in energy) <= e0 * (1 + 1e-9)
+    assert max(r["rise_relative"] for r in energy) < 0.005
 
 
-def test_dam_break_keeps_95_percent_of_its_energy(energy):
-    assert energy[-1] >= 0.95 * energy[0], (energy[0], energy[-1])   # measured: 2.8 % lost by t* = 3
+def test_dam_break_loses_a_little_energy_to_its_impacts(energy):
+    # measured: 7.8 % lost by t* = 8 at 20 across (5.4 % at 40), 1/2 % by t* = 3
+    t = np.array([r["t"] for r in energy]) * math.sqrt(2 * 9.81 / 0.146)
+    total = np.array([r["total"] for r in energy])   # what particles leaving the domain took is counted in it
+    assert total[-1] >= 0.85 * total[0], (total[0], total[-1])
+    assert total[t <= 3.0][-1] >= 0.97 * total[0]
 
 
 def test_dam_break_front_starts_at_the_column_width(front):
