@@ -3,6 +3,8 @@ published ISPH-SPH result (Khayyer et al. 2018) with the experiment of Antoci et
 baffle against the PFEM curve of Idelsohn et al. (2008). One comparison and one plot per kind."""
 from pathlib import Path
 
+import numpy as np
+
 from matplotlib.patches import Rectangle
 
 from sphfsi.core.case.schema import Case
@@ -73,9 +75,21 @@ def baffle_validation(case: Case, columns, data) -> dict:
     mine = t <= 0.4
     px, ptx = peak(t[mine], x[mine])
     err = px / ref - 1.0
-    return {"kind": "elastic_baffle", "reference": {"source": BAFFLE_REFERENCE, "first_peak_m": ref,
-                                                     "first_peak_time_s": ref_t},
-            "measured": {"first_peak_m": px, "first_peak_time_s": ptx, "first_peak_rel_error": err},
+    measured = {"first_peak_m": px, "first_peak_time_s": ptx, "first_peak_rel_error": err}
+    reference = {"source": BAFFLE_REFERENCE, "first_peak_m": ref, "first_peak_time_s": ref_t}
+    # the whole history where the run covers the reference (to its end, 0.69 s): the RMS difference, and the
+    # second peak (the largest displacement after the baffle's swing back, 0.45-0.62 s)
+    span = tr <= t[-1]
+    measured["history_rms_m"] = float(np.sqrt(np.mean((np.interp(tr[span], t, x) - xr[span]) ** 2)))
+    measured["history_rms_over_first_peak"] = measured["history_rms_m"] / ref
+    measured["history_until_s"] = float(tr[span].max())
+    late, late_ref = (t > 0.45) & (t < 0.62), (tr > 0.45) & (tr < 0.62)
+    if t[-1] >= 0.62:
+        sp, spt = peak(t[late], x[late])
+        rp, rpt = peak(tr[late_ref], xr[late_ref])
+        measured.update(second_peak_m=sp, second_peak_time_s=spt, second_peak_rel_error=sp / rp - 1.0)
+        reference.update(second_peak_m=rp, second_peak_time_s=rpt)
+    return {"kind": "elastic_baffle", "reference": reference, "measured": measured,
             "tolerance": 0.10, "passed": abs(err) <= 0.10}
 
 
@@ -129,9 +143,15 @@ def gate_summary(result: dict) -> str:
 
 def baffle_summary(result: dict) -> str:
     m, r = result["measured"], result["reference"]
-    return (f"baffle tip: first peak {m['first_peak_m']:.4f} m at {m['first_peak_time_s']:.3f} s "
+    text = (f"baffle tip: first peak {m['first_peak_m']:.4f} m at {m['first_peak_time_s']:.3f} s "
             f"({r['source']}: {r['first_peak_m']:.4f} m at {r['first_peak_time_s']:.3f} s, "
-            f"{100 * m['first_peak_rel_error']:+.1f} %)")
+            f"{100 * m['first_peak_rel_error']:+.1f} %, {'pass' if result['passed'] else 'FAIL'} at 10 %); whole "
+            f"history to {m['history_until_s']:.2f} s within {1000 * m['history_rms_m']:.1f} mm RMS "
+            f"({100 * m['history_rms_over_first_peak']:.0f} % of its first peak)")
+    if "second_peak_m" in m:
+        text += (f"; second peak {m['second_peak_m']:.4f} m at {m['second_peak_time_s']:.3f} s (reference "
+                 f"{r['second_peak_m']:.4f} m at {r['second_peak_time_s']:.3f} s)")
+    return text
 
 
 def gate_metrics(result: dict) -> dict[str, float]:
@@ -143,7 +163,11 @@ def gate_metrics(result: dict) -> dict[str, float]:
 
 
 def baffle_metrics(result: dict) -> dict[str, float]:
-    return {"first_peak_error": result["measured"]["first_peak_rel_error"]}
+    m = result["measured"]
+    out = {"first_peak_error": m["first_peak_rel_error"], "history_rms_over_first_peak": m["history_rms_over_first_peak"]}
+    if "second_peak_rel_error" in m:
+        out["second_peak_error"] = m["second_peak_rel_error"]
+    return out
 
 
 GATE = ValidationKind("elastic_gate", gate_validation, plot_gate, gate_summary, gate_metrics, "peak_x_error")

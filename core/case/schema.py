@@ -51,8 +51,8 @@ class CaseInfo(Strict):
     fidelity: Literal["draft", "standard", "fine"] = "standard"
     # the energy guard (core/energy.py): a run whose mechanical energy rises above its initial value plus the work
     # put in by more than this fraction of its energy scale (1/2 M U^2 of the fluid at its speed scale, the solid's
-    # initial and weight energy) stops as unstable; twice the largest rise of the shipped cases (the coarse gate's
-    # explicit coupling, 0.044 by 0.26 s; the others below 0.011)
+    # initial and weight energy) stops as unstable; well above the largest rise of the shipped cases (the coarse
+    # gate's explicit coupling, 0.059 by 0.26 s; the others below 2e-4)
     energy_tolerance: Annotated[float, Field(gt=0.0, le=100.0)] = 0.1
 
 
