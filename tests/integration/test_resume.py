@@ -128,6 +128,8 @@ def test_a_terminated_run_says_interrupted_and_keeps_its_last_two_checkpoints(pl
 def test_the_resumed_plate_repeats_the_uninterrupted_probes_and_frames(plate_resumed, plate_ref):
     out, _ = plate_resumed
     assert (out / "probes.csv").read_bytes() == (plate_ref / "probes.csv").read_bytes()
+    # the energy account goes on from the same start (its reference and lowest point kept in the checkpoint)
+    assert (out / "steps_energy.csv").read_bytes() == (plate_ref / "steps_energy.csv").read_bytes()
     assert_same_last_frame(out, plate_ref)
     assert (out / "result.xdmf").read_bytes() == (plate_ref / "result.xdmf").read_bytes()
 
@@ -184,6 +186,7 @@ def gate_ref(tmp_path_factory):
 def assert_same_gate(out, ref):
     assert (out / "probes.csv").read_bytes() == (ref / "probes.csv").read_bytes()
     assert (out / "steps_coupling.csv").read_bytes() == (ref / "steps_coupling.csv").read_bytes()
+    assert (out / "steps_energy.csv").read_bytes() == (ref / "steps_energy.csv").read_bytes()
     assert_same_last_frame(out, ref)
 
 
