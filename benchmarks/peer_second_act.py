@@ -3,6 +3,7 @@ t* = t sqrt(2 g / L) from 0 to 8, compared by measures both codes' particles giv
 
     python benchmarks/peer_second_act.py [--across 40,80] [--schemes wcsph,sisph] [--skip-build]
                                          [--pysph-venv benchmarks/.pysph-venv] [--skip-project] [--skip-peer]
+                                         [--work runs/peer_second_act] [--reuse]
 
 PySPH: its example `pysph.examples.dam_break_2d` (column 1 m x 2 m at the left of a tank 4 m long and 4 m high,
 as the project's column L x 2L in a tank 4L long) with `--dx 1/N` for N particles across the column (its module
@@ -135,18 +136,32 @@ def run_peer(venv: Path, scheme: str, across: int, out: Path):
     return rows, seconds, ended
 
 
-def run_project(across: int, out: Path) -> tuple[list[dict], float]:
+def _completed(out: Path, dx: float, t_end: float):
+    """The wall time of a completed run of the case at this dx to t_end (or beyond) already in `out`, else None."""
+    try:
+        run = json.loads((out / "run.json").read_text())
+        case = run["case"]
+    except (OSError, ValueError, KeyError):
+        return None
+    same = (math.isclose(float(case["numerics"]["dx"]), dx, rel_tol=1e-9)
+            and float(case["case"]["end_time"]) >= t_end * (1.0 - 1e-9))
+    return float(run.get("wall_time", math.nan)) if run.get("status") == "completed" and same else None
+
+
+def run_project(across: int, out: Path, reuse: bool = False) -> tuple[list[dict], float]:
     import h5py
     dx = L_PROJECT / across
     t_end = T_STAR_END / math.sqrt(2.0 * G / L_PROJECT)
-    cmd = [sys.executable, "-m", "sphfsi", "run", "cases/dam_break.toml", "--out", str(out), "--overwrite", "--quiet",
-           "--threads", "1", "--transport", "inprocess", "--set", f"numerics.dx={dx!r}",
-           "--set", f"case.end_time={t_end!r}"]
-    t0 = time.perf_counter()
-    r = subprocess.run(cmd, env=_clean_env(), capture_output=True, text=True, cwd=ROOT)
-    elapsed = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)}: exit {r.returncode}: {r.stderr[-2500:]}")
+    elapsed = _completed(out, dx, t_end) if reuse else None
+    if elapsed is None:
+        cmd = [sys.executable, "-m", "sphfsi", "run", "cases/dam_break.toml", "--out", str(out), "--overwrite",
+               "--quiet", "--threads", "1", "--transport", "inprocess", "--set", f"numerics.dx={dx!r}",
+               "--set", f"case.end_time={t_end!r}"]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, env=_clean_env(), capture_output=True, text=True, cwd=ROOT)
+        elapsed = time.perf_counter() - t0
+        if r.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)}: exit {r.returncode}: {r.stderr[-2500:]}")
     factor = math.sqrt(2.0 * G / L_PROJECT)
     rows = []
     with h5py.File(out / "result.h5", "r") as f:
@@ -183,6 +198,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-project", action="store_true", help="only the peer's runs")
     ap.add_argument("--skip-peer", action="store_true", help="only this project's runs (the references as stored)")
     ap.add_argument("--work", default=str(ROOT / "runs" / "peer_second_act"))
+    ap.add_argument("--reuse", action="store_true",
+                    help="read this project's completed runs already in --work (sphfsi_<N>) instead of running them")
     args = ap.parse_args(argv)
     venv = Path(args.pysph_venv)
     work = Path(args.work)
@@ -213,7 +230,7 @@ def main(argv=None) -> int:
                     results[f"pysph-{scheme}-{n}"] = {"rows": rows, "seconds": None, "ended": None}
     if not args.skip_project:
         for n in across:
-            rows, seconds = run_project(n, work / f"sphfsi_{n}")
+            rows, seconds = run_project(n, work / f"sphfsi_{n}", args.reuse)
             results[f"sphfsi-{n}"] = {"rows": rows, "seconds": seconds, "ended": "completed"}
             print(f"sphfsi {n} across: {seconds:.0f} s", flush=True)
     lines = [f"# The dam break's second act beside PySPH 1.0b2 ({time.strftime('%Y-%m-%d %H:%M')})", "",

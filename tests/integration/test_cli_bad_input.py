@@ -30,14 +30,14 @@ BAD_FLUID = {
     "unknown shifting": (['fluid.shifting="magic"'], "fluid.shifting = 'magic'"),
     "block overlapping a wall": (['fluid.walls.pillar={kind = "block", min = [0.073, 0.0], max = [0.146, 0.073]}'],
                                  "overlaps fluid.walls.pillar"),
-    "block outside the tank": (["fluid.blocks.0.max=[0.146, 0.584]"], "reaches outside fluid.walls.tank"),
+    "block outside the tank": (["fluid.blocks.0.max=[0.146, 0.7]"], "reaches outside fluid.walls.tank"),
     "wall too thin": (["fluid.walls.tank.layers=2"], "fluid.walls.tank.layers = 2: too thin"),
     "probe without a fluid": (['probes.tip={body = "solid", position = [0.0, 0.0]}'],
                               "probes.tip.body = 'solid' but the case has no [solid] section"),
     # refused before anything is built (it died of MemoryError after 80 s) or written (frames while time stood still)
     "dx 1e-5, memory": (["numerics.dx=1e-5"], "numerics.dx = 1e-05: the run would need about 1.34 TiB of memory"),
-    "interval 1e-300": (["output.interval=1e-300"], "output.interval = 1e-300 s: 2.6e+299 intervals"),
-    "frames over the cap": (["output.interval=1e-6"], "output.interval = 1e-06: 260,001 frames"),
+    "interval 1e-300": (["output.interval=1e-300"], "output.interval = 1e-300 s: 7e+299 intervals"),
+    "frames over the cap": (["output.interval=1e-6"], "output.interval = 1e-06: 700,001 frames"),
 }
 
 
