@@ -336,8 +336,11 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                           coupling_summary=scheme.summary(), diagnostics=[p.diagnostics() for p in participants],
                           checkpoints=checkpoints.summary(),
                           energy=account.summary() if account is not None else None)
-            writer.close("failed", str(e))
-            raise RunFailed(f"{e}; output up to the failure kept in {out_dir}") from None
+            message = str(e)
+            if isinstance(e, EnergyGrowth) and e.source == "interface" and hasattr(scheme, "remedy"):
+                message += f": the partitioned coupling made it; {scheme.remedy()}"
+            writer.close("failed", message)
+            raise RunFailed(f"{message}; output up to the failure kept in {out_dir}") from None
         except BaseException:   # interrupted, a participant lost: where the last checkpoint is
             writer.update(steps=steps, wall_time=before["wall_time"] + progress.wall_time,
                           checkpoints=checkpoints.summary())

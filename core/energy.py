@@ -26,11 +26,13 @@ INTERFACE_WORK = "interface_work"
 
 
 class EnergyGrowth(RuntimeError):
-    """The run's mechanical energy rose beyond the work put in: an instability. `time` is when it was seen."""
+    """The run's mechanical energy rose beyond the work put in: an instability. `time` is when it was seen,
+    `source` where most of the gain came from: a participant's kind, "interface", or None (not finite)."""
 
-    def __init__(self, message: str, time: float):
+    def __init__(self, message: str, time: float, source: str | None = None):
         super().__init__(message)
         self.time = time
+        self.source = source
 
 
 def is_energy_column(name: str) -> bool:
@@ -120,12 +122,13 @@ class EnergyAccount:
         if len(self.kinds) > 1 and any(interface.values()):
             sources["interface"] = ("the fluid-structure interface (the work the two sides did on each other)",
                                     sum(interface.values()) - sum(interface0.values()))
-        source, _ = max(sources.values(), key=lambda item: item[1])
+        origin = max(sources, key=lambda name: sources[name][1])
+        source = sources[origin][0]
         detail = ", ".join(f"{name} {gain / self.scale:+.3g}" for name, (_, gain) in sources.items())
         raise EnergyGrowth(f"the mechanical energy rose by {row[-2]:.4g} J/m from t = {t0:.6g} s to t = {t:.6g} s "
                            f"beyond the work put in ({relative:+.3g} of the run's energy scale {self.scale:.4g} J/m, "
                            f"above case.energy_tolerance = {self.tolerance:g}); most of it from {source} ({detail}): "
-                           "the run is unstable", t)
+                           "the run is unstable", t, origin)
 
     def state(self) -> dict:
         """What a checkpoint keeps of the account (a resumed run measures its drift from the same start)."""

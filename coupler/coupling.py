@@ -235,6 +235,10 @@ class ExplicitStaggered(_Coupled):
     def description(self) -> dict:
         return {"scheme": self.name, "interface": self.interface}
 
+    def remedy(self) -> str:
+        """What to change when the coupling itself is found to make energy (the energy guard's interface source)."""
+        return explicit_remedy(self.interface)
+
     def state_extra(self) -> dict:
         return {"force_history": self.force_history.state()}
 
@@ -287,6 +291,10 @@ class Implicit(_Coupled):
         self._u_last = None
         self._u_before = None         # the late velocity of the window before the last one
         self._dt_last = None          # the last window's length
+
+    def remedy(self) -> str:
+        """What to change when the coupling itself is found to make energy (the energy guard's interface source)."""
+        return f"a tighter coupling.tolerance (now {self.tolerance:g}), or {implicit_remedy(self.acceleration, self.interface)}"
 
     def window(self, t_next: float) -> int:
         solid, fluid = self.solid, self.fluid
@@ -349,6 +357,13 @@ class Implicit(_Coupled):
                 raise CouplingFailure(f"implicit coupling was diverging in window {self.windows + 1} "
                                       f"(t = {self.t:.6g} s): {self._residuals(residuals)}; "
                                       f"{implicit_remedy(self.acceleration, self.interface)}; then {e}", e.time) from e
+            if residuals and residuals[-1] > self.tolerance:
+                # it failed on an interface the iteration made up from an answer still far off: the coupling
+                # is the cause (a light structure's first answer throws the next guess wide)
+                raise CouplingFailure(f"implicit coupling had not converged in window {self.windows + 1} "
+                                      f"(t = {self.t:.6g} s) when a participant failed on its guess of iteration "
+                                      f"{len(residuals) + 1}: {self._residuals(residuals)}; "
+                                      f"{implicit_remedy(self.acceleration, self.interface)}; then {e}", e.time) from e
             if self.not_converged:   # windows accepted above the tolerance may have led here: say so
                 raise CouplingFailure(f"{e} (after {self.not_converged} coupling window(s) that did not converge, "
                                       f"the last at t = {self._last_unconverged:.6g} s: "
@@ -391,6 +406,9 @@ class Implicit(_Coupled):
                 "scaling": self.scaling, "predictor": self.predictor, "interface": self.interface}
 
     def _residuals(self, residuals: list[float]) -> str:
+        if len(residuals) == 1:
+            return (f"the interface residual was {residuals[0]:.3g} after the first iteration of "
+                    f"{self.acceleration.name} (tolerance {self.tolerance:g})")
         return (f"the interface residual went {residuals[0]:.3g} -> {residuals[-1]:.3g} over {len(residuals)} "
                 f"iterations of {self.acceleration.name} (tolerance {self.tolerance:g})")
 

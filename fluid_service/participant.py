@@ -109,7 +109,7 @@ class FluidParticipant:
                 "time_step": {"first": dt, "set_by": limit, "limits": limits,
                               "cfl_takes_over_above_m_s": s.model.cfl * s.model.h / dt},
                 "boundaries": {b.name: {"particles": len(b), "moving": b.moving} for b in s.boundaries},
-                "shifting": type(s.shifting).__name__ if s.shifting else None,
+                "shifting": s.shifting.name if s.shifting else None,
                 "turbulence": type(s.turbulence).__name__ if s.turbulence else None,
                 "h": s.model.h, "domain": [lo.tolist(), hi.tolist(), leaving], "speed_scale": s.model.speed_scale,
                 # the kinetic energy of the whole fluid at the scene's speed scale: what the energy guard's
@@ -141,10 +141,7 @@ class FluidParticipant:
     def models(self) -> dict:
         """The parts this fluid was built with (those the scene does not declare do not exist)."""
         s, m = self.solver, self.solver.model
-        shifting = type(s.shifting).__name__ if s.shifting else "none"
-        if hasattr(s.shifting, "base"):
-            shifting = f"{shifting}({type(s.shifting.base).__name__})"
-        return {"shifting": shifting,
+        return {"shifting": s.shifting.name if s.shifting else "none",
                 "turbulence": type(s.turbulence).__name__ if s.turbulence else "none",
                 "kernel_correction": m.kernel_correction, "pressure_solver": s.ppe.method,
                 "pressure_gradient": m.pressure_gradient, "surface_pressure": m.surface_pressure,

@@ -26,19 +26,19 @@ MEASURED = {
     "oscillating_plate": Measured("numerics.dx", "period_error",
                                   ((0.005, 0.0901), (0.0025, 0.0379), (0.00125, 0.0193), (0.000625, 0.0118)),
                                   "48975eb5c664ced2"),
+    # the largest deviation of the floor pressure over 20 s
     "hydrostatic_tank": Measured("numerics.dx", "floor_pressure_error",
-                                 ((0.05, 0.0081), (0.025, 0.0074), (0.02, 0.0069), (0.0125, 0.0041)),
-                                 "fcd26075ded0b454"),
+                                 ((0.05, 0.000215), (0.025, 0.000116), (0.02, 0.0000555), (0.0125, 0.0000643)),
+                                 "b10cf5401ac9a931"),
     "dam_break": Measured("numerics.dx", "front_error",
-                          ((0.0146, -0.0807), (0.0073, -0.0250), (0.00365, -0.0201), (0.001825, 0.0276)),
-                          "4109a803643ace23"),
-    # explicit with the fluid's Robin interface, the gate's scheme since 2026-12-18 (measured that day)
-    "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.0771), (0.00125, -0.0763)),
+                          ((0.0146, -0.0816), (0.0073, -0.0457), (0.00365, -0.0306), (0.001825, 0.0213)),
+                          "64e40c1fbf65548d"),
+    # explicit with the fluid's Robin interface, the gate's scheme
+    "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.0768), (0.00125, -0.0670)),
                              "6a2be44b5cf7910f"),
-    # implicit with the fluid's Robin interface and the second-order first guess, the baffle's coupling since
-    # 2026-12-22 (measured that day to 0.3 s)
+    # implicit with the fluid's Robin interface and the second-order first guess, the baffle's coupling
     "elastic_baffle": Measured("numerics.dx", "first_peak_error",
-                               ((0.0146, 0.0433), (0.0073, 0.0728), (0.00365, 0.0173)), "9e9b7d748943b288"),
+                               ((0.0146, 0.2353), (0.0073, 0.1229), (0.00365, 0.1045)), "6e5e481fde80ac06"),
 }
 
 # settings that do not change what the metric measures, or that the entry varies itself

@@ -80,7 +80,7 @@ def test_step_logs_are_read_as_arrays_and_a_missing_one_is_named(tmp_path):
                      transport="inprocess", plots=False)
     steps = run.steps("fluid")
     assert len(steps["t"]) >= 2 and np.all(np.diff(steps["t"]) > 0)
-    with pytest.raises(sphfsi.CaseError, match="no step log 'solid' in this run \\(it has: fluid\\)"):
+    with pytest.raises(sphfsi.CaseError, match="no step log 'solid' in this run \\(it has: energy, fluid\\)"):
         run.steps("solid")
     assert not run.plots
 

@@ -30,7 +30,7 @@ BAD_FLUID = {
     "unknown shifting": (['fluid.shifting="magic"'], "fluid.shifting = 'magic'"),
     "block overlapping a wall": (['fluid.walls.pillar={kind = "block", min = [0.073, 0.0], max = [0.146, 0.073]}'],
                                  "overlaps fluid.walls.pillar"),
-    "block outside the tank": (["fluid.blocks.0.max=[0.146, 0.7]"], "reaches outside fluid.walls.tank"),
+    "block outside the tank": (["fluid.blocks.0.max=[0.146, 0.73]"], "reaches outside fluid.walls.tank"),
     "wall too thin": (["fluid.walls.tank.layers=2"], "fluid.walls.tank.layers = 2: too thin"),
     "probe without a fluid": (['probes.tip={body = "solid", position = [0.0, 0.0]}'],
                               "probes.tip.body = 'solid' but the case has no [solid] section"),

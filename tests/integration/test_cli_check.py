@@ -77,7 +77,7 @@ def test_check_says_a_single_body_builds_no_coupling_and_starts_no_fluid_service
 
 def test_check_lists_what_the_fluid_is_built_with_and_only_that(dam_check):
     line = next(ln for ln in dam_check.splitlines() if "built for the fluid" in ln)
-    assert "shifting FreeSurfaceShifting" in line and "turbulence none" in line and "pressure solver amg" in line
+    assert "shifting free_surface per time" in line and "turbulence none" in line and "pressure solver amg" in line
 
 
 def test_check_takes_a_fidelity_level():
@@ -91,9 +91,9 @@ def test_check_estimates_the_wall_time_from_a_timing_of_the_case(plate_check):
 
 
 def test_check_estimates_particles_memory_and_output(dam_check):
-    assert "  particles: 3,200 fluid, 1,218 wall particles (4,418 in all)" in dam_check
+    assert "  particles: 3,200 fluid, 1,458 wall particles (4,658 in all)" in dam_check
     assert "  memory: about 365 MiB (coupler 100 MiB, fluid service 265 MiB;" in dam_check
-    assert "  output: 27 frames, 131 probe rows, result.h5 about 9.07 MiB (caps 100,000 frames" in dam_check
+    assert "  output: 71 frames, 351 probe rows, result.h5 about 25.5 MiB (caps 100,000 frames" in dam_check
 
 
 def test_check_refuses_dx_1e_5_at_once_naming_the_key_and_the_estimate():

@@ -71,18 +71,22 @@ def test_explicit_coupling_on_the_gate_is_stopped_as_diverging_naming_the_implic
     result, run = _run(GATE, tmp_path / "run", *GATE_SHORT, setting, *EXPLICIT_DIRICHLET)
     line = result.stderr.strip().splitlines()[-1]
     assert result.returncode == 3 and 'scheme = "implicit"' in line
-    assert "explicit coupling diverges" in line or "explicit coupling was diverging" in line
+    # the force's alternation, or the energy guard seeing the interface make energy (earlier, for the light gate)
+    assert ("explicit coupling diverges" in line or "explicit coupling was diverging" in line
+            or "the partitioned coupling made it" in line)
     assert run["status"] == "failed"
 
 
 def test_a_structure_ten_times_lighter_than_the_water_stops_with_the_coupling_named(tmp_path):
-    # rho_s / rho_f = 0.1: IQN-ILS does not converge in 30 iterations; the windows accepted short of the tolerance
-    # are warned as they come, and the blow-up that follows is told as their consequence
+    # rho_s / rho_f = 0.1: the first answer of window 1 throws IQN-ILS's next guess so wide that the fluid blows up
+    # on it; the stop is told as the coupling's (with a fluid that survived such guesses, windows accepted short of
+    # the tolerance were warned as they came and the blow-up that followed was told as their consequence)
     result, run = _run(GATE, tmp_path / "run", *GATE_IMPLICIT, "solid.material.density=100.0")
     assert result.returncode == 3, result.stderr[-800:]
-    assert "coupling window" in result.stderr and "did not converge" in result.stderr
     line = result.stderr.strip().splitlines()[-1]
-    assert "coupling window(s) that did not converge" in line or "coupling was diverging" in line
+    assert ("implicit coupling had not converged in window" in line or "coupling was diverging" in line
+            or "coupling window(s) that did not converge" in line), line
+    assert "coupling.max_iterations" in line
     assert "Traceback" not in result.stderr
 
 

@@ -19,10 +19,12 @@ from fmpy.validation import validate_fmu
 from sphfsi.app.cli import main
 from sphfsi.core.case import load_case
 from sphfsi.fmu.build import build_fmu
+from sphfsi.solid_service.participant import SolidParticipant
 from support.fmu import PLATE_SET, STEP, STEPS, Instance, compile_c_host, extracted, host_environment, reference
 from support.paths import BAFFLE, DAM, PLATE, ROOT
 
-COLS = ["tip_x", "tip_y"]
+# the probes, then the energy account's columns (kinetic, strain, potential, interface work)
+COLS = ["tip_x", "tip_y", *SolidParticipant.ENERGY]
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +49,7 @@ def plate_md(built):
 # ------------------------------------------------------------------------------------- the model description
 def test_solid_only_fmu_outputs_only_the_probes(plate_md):
     assert {"tip_x", "tip_y"} <= {v.name for v in plate_md.modelVariables}
-    assert [u.variable.name for u in plate_md.outputs] == COLS  # solid only: no interface, only the probes
+    assert [u.variable.name for u in plate_md.outputs] == COLS  # solid only: no interface, only the probes and the energy
 
 
 def test_solid_only_fmu_has_no_inputs(plate_md):
@@ -497,7 +499,7 @@ def test_c_host_gets_the_in_process_tip_history(c_host_run, plate_reference):
     data = np.array([[float(x) for x in line.split()] for line in lines[1:-2]])
     assert data.shape == (STEPS + 1, 3)
     np.testing.assert_allclose(data[:, 0], np.arange(STEPS + 1) * STEP, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(data[:, 1:], plate_reference, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(data[:, 1:], plate_reference[:, :2], rtol=1e-12, atol=1e-15)   # tip_x, tip_y
 
 
 def _host_history(stdout: str, columns: int) -> np.ndarray:
@@ -520,8 +522,8 @@ def test_two_fmus_of_two_cases_in_one_host_without_python_each_give_their_in_pro
                          cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     history = _host_history(run.stdout, 4)
-    np.testing.assert_allclose(history[:, :2], plate_reference, rtol=1e-12, atol=1e-15)
-    damped_reference = reference(PLATE_SET + ["solid.damping=20.0"])[0]
+    np.testing.assert_allclose(history[:, :2], plate_reference[:, :2], rtol=1e-12, atol=1e-15)
+    damped_reference = reference(PLATE_SET + ["solid.damping=20.0"])[0][:, :2]
     np.testing.assert_allclose(history[:, 2:], damped_reference, rtol=1e-12, atol=1e-15)
     assert np.abs(history[:, 2:] - history[:, :2]).max() > 1e-9   # two different solids, not one twice
 
@@ -564,7 +566,7 @@ def test_a_bundled_fmu_runs_in_a_host_without_python_from_its_own_packages(bundl
     run = subprocess.run([str(exe)] + _c_host_args(binary, resources, md), capture_output=True, text=True, env={},
                          cwd=tmp_path, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
-    np.testing.assert_allclose(_host_history(run.stdout, 2), plate_reference, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(_host_history(run.stdout, 2), plate_reference[:, :2], rtol=1e-12, atol=1e-15)
     base = subprocess.run([str(Path(sys.base_prefix) / "bin" / "python3"), "-c", "import numpy"],
                           capture_output=True, env={})
     if base.returncode == 0:

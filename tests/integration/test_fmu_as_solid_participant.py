@@ -183,7 +183,8 @@ def unstable_runs(tmp_path_factory):
     """The plate made unstable, in-process and as the FMU: {"ref"|"fmu": (exit status, stderr with OUT, out)}."""
     d = tmp_path_factory.mktemp("unstable")
     base = ["run", str(PLATE), "--transport", "inprocess", "--quiet", "--set", "numerics.dx=0.005",
-            "--set", "case.end_time=0.05", "--set", "solid.initial_velocity.vf=3.0"]
+            "--set", "case.end_time=0.05", "--set", "solid.initial_velocity.vf=3.0",
+            "--set", "case.energy_tolerance=100"]    # the solid's own guard, not the energy guard (earlier)
     runs = {}
     for name, extra in (("ref", []), ("fmu", ["--solid", "fmu"])):
         status, err = _main(base + ["--out", str(d / name)] + extra)

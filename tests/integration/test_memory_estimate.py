@@ -34,7 +34,7 @@ def measured(tmp_path_factory):
 
 def test_the_memory_estimate_is_within_a_factor_2_of_the_runs_peak_rss(measured):
     est = measured["estimate"]
-    assert sum(est.particles.values()) == 214_418
+    assert sum(est.particles.values()) == 216_338
     ratio = est.memory_bytes / measured["peak_rss"]
     assert 0.5 <= ratio <= 2.0, ratio
 

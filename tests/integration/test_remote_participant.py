@@ -133,7 +133,8 @@ def test_remote_offers_the_optional_operations_the_participant_offers(calls):
 
 def test_remote_probe_columns_are_the_participants(calls):
     local, remote = calls["probe_columns"]
-    assert remote == local == ["tip_x", "tip_y"]
+    assert remote == local == ["tip_x", "tip_y", "energy_solid_kinetic", "energy_solid_strain",
+                               "energy_solid_potential", "energy_solid_interface_work"]
 
 
 def test_remote_initial_probe_values_are_the_participants(calls):

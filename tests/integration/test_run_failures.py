@@ -26,10 +26,12 @@ def _frames(out):
 # ------------------------------------------------------------------------------------------ an unstable solid
 @pytest.fixture(scope="module")
 def unstable(tmp_path_factory):
-    """The plate at the stability limit's CFL 1.0: (out, result)."""
+    """The plate made unstable by a large initial velocity, the energy guard (which stops it earlier) set aside so
+    that the solid's own guard is what stops it: (out, result)."""
     out = tmp_path_factory.mktemp("unstable") / "unstable"
     result = sphfsi("run", str(PLATE), "--out", str(out), "--quiet",
-                    *sets("numerics.dx=0.005", "solid.initial_velocity.vf=3.0", "output.interval=1e-4"), timeout=600)
+                    *sets("numerics.dx=0.005", "solid.initial_velocity.vf=3.0", "output.interval=1e-4",
+                         "case.energy_tolerance=100"), timeout=600)
     return out, result
 
 
@@ -127,11 +129,13 @@ def test_interrupted_run_keeps_its_frames(interrupted):
 
 
 def test_a_fluid_blowing_up_stops_when_its_speed_leaves_the_scenes_scale(tmp_path):
-    """The coarse dam break without shifting clumps at the toe and blows up; it is stopped when a speed passes
+    """The coarse dam break without shifting and with the difference form of the pressure gradient clumps at the
+    toe and blows up (with Eq. 8 it runs through); the energy guard set aside, it is stopped when a speed passes
     5 times sqrt(2 g H), not steps later at dt_min with tens of m/s written meanwhile."""
     out = tmp_path / "noshift"
     result = sphfsi("run", DAM, "--out", out, "--quiet", "--transport", "inprocess",
-                    *sets("numerics.dx=0.0073", 'fluid.shifting="none"'), timeout=600)
+                    *sets("numerics.dx=0.0073", 'fluid.shifting="none"', 'fluid.pressure_gradient="difference"',
+                         "case.energy_tolerance=100"), timeout=600)
     assert result.returncode == 3 and "more than 5 times the scene's speed scale" in result.stderr
     header = (out / "probes.csv").read_text().splitlines()[0].split(",")
     speeds = np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1)[:, header.index("fluid_max_speed")]

@@ -10,7 +10,9 @@ from support.paths import PLATE
 
 PLATE_RUN = ("numerics.dx=0.005", "case.end_time=0.05")
 # vf = 1 m/s blows the coarse plate up at t = 0.0075 s: 75 probe rows, the failure inside the third batch
-BLOWS_UP = ("numerics.dx=0.005", "case.end_time=0.2", "solid.initial_velocity.vf=1.0")
+# the solid's own guard (det F <= 0) is what is tested here: the energy guard, which would stop it earlier, is
+# set aside
+BLOWS_UP = ("numerics.dx=0.005", "case.end_time=0.2", "solid.initial_velocity.vf=1.0", "case.energy_tolerance=100")
 
 
 def _both(base, settings) -> dict:

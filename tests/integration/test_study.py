@@ -65,7 +65,9 @@ def test_the_finer_plate_has_the_smaller_period_error(rows):
 
 
 def test_an_unstable_point_is_a_failed_row_and_the_study_goes_on(study, rows):
-    assert rows["2"]["status"] == "failed" and "solid unstable" in rows["2"]["message"]
+    # stopped by the energy guard, which sees it before the solid's own guard would
+    assert rows["2"]["status"] == "failed" and "the run is unstable" in rows["2"]["message"]
+    assert "from the solid's own steps" in rows["2"]["message"]
     assert json.loads((study[0] / rows["2"]["run_dir"] / "run.json").read_text())["status"] == "failed"
 
 
@@ -91,7 +93,7 @@ def test_markdown_lists_the_pareto_optimal_points(study):
 
 def test_markdown_lists_why_points_did_not_complete(study):
     text = (study[0] / "study.md").read_text()
-    assert "- 2 (dx=0.005, vf=3.0): failed: solid unstable" in text
+    assert "- 2 (dx=0.005, vf=3.0): failed: the mechanical energy rose by" in text
 
 
 def test_nothing_valid_to_run_is_bad_input_with_exit_2(tmp_path):

@@ -30,13 +30,13 @@ def test_explicit_windows_add_one_rounding_each():
 def test_fluid_steps_take_the_cfl_limit_at_the_scenes_speed_scale():
     case, _ = load_case(DAM)
     info = {"time_step": {"first": 1e-3}, "speed_scale": 2.42, "h": 0.00438}
-    assert fluid_steps(case, info) == pytest.approx(0.26 / (0.25 * 0.00438 / 2.42))
+    assert fluid_steps(case, info) == pytest.approx(0.7 / (0.25 * 0.00438 / 2.42))
 
 
 def test_fluid_steps_of_a_fluid_without_a_speed_scale_take_the_first_step():
     case, _ = load_case(DAM)
     info = {"time_step": {"first": 1e-3}, "speed_scale": 0.0, "h": 0.00438}
-    assert fluid_steps(case, info) == pytest.approx(260)
+    assert fluid_steps(case, info) == pytest.approx(700)
 
 
 def _estimate(others):

@@ -38,6 +38,6 @@ def test_a_case_changed_in_more_than_its_resolution_has_no_measured_error():
 
 
 def test_where_the_error_changes_sign_between_two_resolutions_the_band_is_given():
-    # the dam break's front: -2.0 % at dx 0.00365, +2.8 % at 0.001825; a run at 0.00292 measured +2.2 %
+    # the dam break's front: -3.1 % at dx 0.00365, +2.1 % at 0.001825
     line = _expected("dam_break", "numerics.dx=0.00292")
-    assert "between -2 % and +2.8 %" in line and "up to 2.8 % in size" in line
+    assert "between -3.1 % and +2.1 %" in line and "up to 3.1 % in size" in line

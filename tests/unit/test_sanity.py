@@ -119,10 +119,10 @@ def test_one_process_holds_less_than_three():
 
 
 def test_frames_over_the_cap_are_refused_naming_output_interval():
-    case, _ = load_case(DAM, ["output.interval=1e-6"])       # 260 001 frames
+    case, _ = load_case(DAM, ["output.interval=1e-6"])       # 700 001 frames
     with pytest.raises(CaseError) as e:
         sanity.check_run(case, str(DAM))
-    assert f"{DAM}: output.interval = 1e-06: 260,001 frames to case.end_time = 0.26 s" in str(e.value)
+    assert f"{DAM}: output.interval = 1e-06: 700,001 frames to case.end_time = 0.7 s" in str(e.value)
     assert "more than the cap of 100,000" in str(e.value)
 
 
@@ -146,23 +146,23 @@ def test_the_default_probe_interval_is_named_as_such():
 
 def test_a_result_file_larger_than_the_free_disk_is_refused(monkeypatch, tmp_path):
     monkeypatch.setattr(sanity, "_free_disk", lambda out: 1 << 20)
-    case, _ = load_case(DAM)                                   # 27 frames, about 9 MiB (the full run wrote 8.86)
+    case, _ = load_case(DAM)                                   # 71 frames, about 25 MiB (the full run wrote 24.97)
     with pytest.raises(CaseError) as e:
         sanity.check_run(case, str(DAM), out=tmp_path / "run")
-    assert "output.interval = 0.01: result.h5 would take about 9.07 MiB (27 frames" in str(e.value)
+    assert "output.interval = 0.01: result.h5 would take about 25.5 MiB (71 frames" in str(e.value)
     sanity.check_run(case, str(DAM))                           # no --out, no disk to check
 
 
 def test_frames_and_probe_rows_are_the_runs_instants():
-    case, _ = load_case(DAM)                                   # 0.26 s, frames every 0.01 s, probes every 0.002
+    case, _ = load_case(DAM)                                   # 0.7 s, frames every 0.01 s, probes every 0.002
     est = sanity.estimate_case(case)
-    assert est.frames == 27 and est.probe_rows == 131
+    assert est.frames == 71 and est.probe_rows == 351
 
 
 def test_interval_1e_300_is_refused_by_the_schema_naming_output_interval():
     with pytest.raises(CaseError) as e:
         load_case(DAM, ["output.interval=1e-300"])
-    assert "output.interval = 1e-300 s: 2.6e+299 intervals to case.end_time = 0.26 s" in str(e.value)
+    assert "output.interval = 1e-300 s: 7e+299 intervals to case.end_time = 0.7 s" in str(e.value)
     assert "time would stand still" in str(e.value)
 
 
