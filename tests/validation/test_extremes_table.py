@@ -35,11 +35,13 @@ def test_constant_relaxation_at_an_extreme_is_stopped_as_diverging_in_its_first_
     result, run = _run(tmp_path / "run", EXTREMES[name], 'coupling.acceleration.kind="constant"')
     line = result.stderr.strip().splitlines()[-1]
     assert result.returncode == 3 and run["status"] == "failed", (name, result.stderr[-600:])
-    if name == "E x 1000":   # the residual stalls rather than grows: 30 iterations, then the blow-up they cause
-        assert "did not converge" in result.stderr and "coupling window(s) that did not converge" in line
-    else:
-        assert "implicit coupling was diverging in window 1" in line or "implicit coupling diverges in window 1" in line
-        assert "lower coupling.acceleration.omega" in line
+    # E x 1000: the residual stalls or grows slowly: either 30 iterations and the blow-up they cause, or the fluid
+    # failing on a guess while the residual grew (1 -> 1.2)
+    stalled = name == "E x 1000" and ("did not converge" in result.stderr
+                                      and "coupling window(s) that did not converge" in line)
+    assert stalled or "implicit coupling was diverging in window 1" in line or \
+        "implicit coupling diverges in window 1" in line, (name, line)
+    assert "lower coupling.acceleration.omega" in line
 
 
 @pytest.mark.validation
@@ -55,7 +57,10 @@ def test_aitken_completes_the_gate_at_an_extreme(tmp_path, name):
 
 
 @pytest.mark.validation
-def test_aitken_on_a_structure_ten_times_lighter_than_the_water_stops_naming_the_unconverged_windows(tmp_path):
+def test_aitken_on_a_structure_ten_times_lighter_than_the_water_stops_naming_the_coupling(tmp_path):
     result, run = _run(tmp_path / "run", "solid.material.density=100.0", 'coupling.acceleration.kind="aitken"')
     assert result.returncode == 3 and run["status"] == "failed"
-    assert "did not converge" in result.stderr and "Traceback" not in result.stderr
+    # the windows accepted short of the tolerance, or the first window in which the fluid failed on a guess of an
+    # iteration far from converged: either way the coupling is named as the cause
+    assert ("did not converge" in result.stderr or "implicit coupling had not converged in window 1" in result.stderr)
+    assert "Traceback" not in result.stderr
