@@ -184,7 +184,8 @@ def build_model(case: Case, speed: float = 0.0) -> FluidModel:
                       h=case.numerics.h, cfl=ts.cfl, dt_max=ts.dt_max, dt_min=ts.dt_min,
                       viscous_number=ts.viscous_number, force_number=ts.force_number,
                       pressure_gradient=f.pressure_gradient, laplacian=f.laplacian,
-                      divergence_relaxation=f.divergence_relaxation, dry_wall=f.dry_wall, negative_pressure=f.negative_pressure,
+                      divergence_relaxation=f.divergence_relaxation,
+                      relaxed_leftover=f.relaxed_leftover, dry_wall=f.dry_wall, negative_pressure=f.negative_pressure,
                       kernel_correction=f.kernel_correction,
                       surface_pressure=f.surface_pressure, wall_no_slip=f.wall_slip == "no_slip",
                       near_surface_factor=f.near_surface_radius, speed_scale=speed, speed_limit=f.speed_limit)

@@ -55,6 +55,7 @@ class FluidModel:
     # the last projection's leftover divergence is removed over tau = divergence_relaxation h / U (U the larger of
     # the fastest fluid speed and speed_scale) instead of within the step; 0: within each step (Eq. 17 as written)
     divergence_relaxation: float = 0.0
+    relaxed_leftover: str = "all"     # "all": the fluid's leftover divergence and fixed walls' flow; "walls": those only
     kernel_correction: bool = True    # Eq. 13-14 on the divergence and gradients
     surface_pressure: str = "zero"     # "zero" (Eq. 20-21: P = 0 at the particle) or "half_spacing"
     near_surface_factor: float = 2.0  # near-surface particles lie within this many h of a free-surface one
@@ -323,9 +324,10 @@ class FluidSolver:
         v_new = u_star - dt * grad_p / rho
         if m.divergence_relaxation > 0.0:
             self._leftover = np.zeros(nf)
-            v_new_s = [v_new] + [shepard_average(om, v_new, *lists) for om, lists in zip(omega, bf)]
-            for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
-                op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
+            if m.relaxed_leftover == "all":
+                v_new_s = [v_new] + [shepard_average(om, v_new, *lists) for om, lists in zip(omega, bf)]
+                for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
+                    op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
             for b, lists, om in zip(B, bf, omega):
                 if not b.moving:
                     # the flow away from the wall, and into it no more than the projection's own residue at rest

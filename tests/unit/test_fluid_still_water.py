@@ -67,6 +67,19 @@ def test_the_leftover_divergence_is_held_back_for_the_relaxation_time():
     assert _tank("fluid.divergence_relaxation=0")._kept_leftover(1e-6) == 0.0
 
 
+def test_relaxing_the_walls_only_removes_the_fluids_leftover_within_the_step():
+    # a disturbed tank leaves a divergence after its projection: held back with "all", none with "walls", where
+    # the fixed walls' leftover flow is still held back alike
+    held = {}
+    for kind in ("all", "walls"):
+        s = _tank(f'fluid.relaxed_leftover="{kind}"')
+        s.v[:] = 0.01 * np.sin(7.0 * s.x[:, ::-1])
+        s.step(1e-4)
+        held[kind] = (np.abs(s._leftover).max(), max(np.abs(b.leftover).max() for b in s.boundaries))
+    assert held["all"][0] > 0.0 and held["walls"][0] == 0.0
+    assert held["walls"][1] > 0.0
+
+
 def test_the_shift_per_time_is_the_per_step_one_at_the_reference_step_and_half_at_half_of_it():
     rng = np.random.default_rng(3)
     rbar = 0.001 * rng.standard_normal((20, 2))   # below the cap
