@@ -36,9 +36,10 @@ MEASURED = {
     # explicit with the fluid's Robin interface, the gate's scheme
     "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.0768), (0.00125, -0.0670)),
                              "6a2be44b5cf7910f"),
-    # implicit with the fluid's Robin interface and the second-order first guess, the baffle's coupling
+    # implicit with the fluid's Robin interface and the second-order first guess, the baffle's coupling; fluid CFL
+    # 0.125, the case's
     "elastic_baffle": Measured("numerics.dx", "first_peak_error",
-                               ((0.0146, 0.2353), (0.0073, 0.1229), (0.00365, 0.1045)), "6e5e481fde80ac06"),
+                               ((0.0146, 0.2565), (0.0073, 0.1012), (0.00365, 0.0719)), "10c5a50d91c300fb"),
 }
 
 # settings that do not change what the metric measures, or that the entry varies itself

@@ -241,7 +241,8 @@ class Fluid(Strict):
     divergence_relaxation: Annotated[float, Field(ge=0.0, le=100.0)] = 0.25
     # what the relaxation holds back: the fluid's leftover divergence and the normal flow left at fixed walls
     # ("all"), or the walls' only ("walls", the fluid's own leftover removed within each step as in Eq. 17: the
-    # coarse gate then converges in time; measured on the shipped cases in docs/tradeoff.md, "The time step")
+    # coarse gate then converges in time, but a wide shallow still tank grows unstable from 7 s; measured on the
+    # shipped cases in docs/tradeoff.md, "The time step")
     relaxed_leftover: Literal["all", "walls"] = "all"
     # the dry wall above the waterline in the particle classes, surface normals and shift, or only the wetted
     # walls (as the PPE's div r sees them): with it, the shift pushes the water at a side wall away from it

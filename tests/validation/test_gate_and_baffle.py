@@ -33,11 +33,9 @@ def test_default_resolution_elastic_gate_peak_within_20_percent_of_the_experimen
 
 
 @pytest.mark.validation
-@pytest.mark.xfail(strict=True, reason="the bound is not reached: +10.5 % with Eq. 8, which the baffle needs to run "
-                   "through its impacts; +0.3 to +1.7 % with the difference form, which blew up at the right wall "
-                   "(docs/validation.md, elastic baffle)")
 def test_default_resolution_elastic_baffle_within_10_percent_of_the_pfem_peak(baffle):
-    # first peak within 10 % of the PFEM curve's 0.0483 m
+    # first peak within 10 % of the PFEM curve's 0.0483 m; measured +7.2 % at the case's fluid CFL 0.125 (+10.5 %
+    # at 0.25; docs/validation.md)
     print("elastic baffle:", baffle["measured"])
     assert abs(baffle["measured"]["first_peak_rel_error"]) < 0.10
     assert baffle["passed"] and baffle["tolerance"] == 0.10
@@ -45,9 +43,8 @@ def test_default_resolution_elastic_baffle_within_10_percent_of_the_pfem_peak(ba
 
 @pytest.mark.validation
 def test_default_resolution_elastic_baffle_follows_the_pfem_history_to_its_end(baffle):
-    # the case runs to 0.7 s; measured: the whole history within 5.6 mm RMS of PFEM's to 0.69 s (12 % of its first
-    # peak; 4.4 mm of the SPH curve of Liu et al.), the first peak +10.5 %, the second 21.4 mm at 0.452 s against
-    # 17.9 mm at 0.584 s
+    # the case runs to 0.7 s; measured: the whole history within 6.4 mm RMS of PFEM's to 0.69 s (13 % of its first
+    # peak), the first peak +7.2 %, the second 20.8 mm at 0.452 s against 17.9 mm at 0.584 s
     m = baffle["measured"]
     assert m["history_until_s"] > 0.68 and m["history_rms_over_first_peak"] < 0.15, m
     assert abs(m["first_peak_rel_error"]) < 0.15 and abs(m["second_peak_rel_error"]) < 0.30, m
