@@ -9,7 +9,7 @@ from matplotlib.patches import Rectangle
 
 from sphfsi.core.case.schema import Case
 
-from .kind import ValidationKind, ValidationUnavailable, column, figure, peak, reference_curve, save
+from .kind import ValidationKind, ValidationUnavailable, column, figure, local_peak, peak, reference_curve, save
 
 GATE_X = "gate_tip_x_antoci2007_experiment.csv"
 GATE_Y = "gate_tip_y_antoci2007_experiment.csv"
@@ -62,6 +62,9 @@ def gate_validation(case: Case, columns, data) -> dict:
             "passed": checks, "all_passed": all(checks.values())}
 
 
+SECOND_PEAK_WINDOW = (0.45, 0.68)   # s: after the swing back, before the reference curves end (0.69 s)
+
+
 def baffle_validation(case: Case, columns, data) -> dict:
     p = case.validation.probe
     t = column(columns, data, "t")
@@ -78,16 +81,17 @@ def baffle_validation(case: Case, columns, data) -> dict:
     measured = {"first_peak_m": px, "first_peak_time_s": ptx, "first_peak_rel_error": err}
     reference = {"source": BAFFLE_REFERENCE, "first_peak_m": ref, "first_peak_time_s": ref_t}
     # the whole history where the run covers the reference (to its end, 0.69 s): the RMS difference, and the
-    # second peak (the largest displacement after the baffle's swing back, 0.45-0.62 s)
+    # second peak (the largest local maximum after the baffle's swing back, 0.45-0.68 s; the reference's at 0.584 s)
     span = tr <= t[-1]
     measured["history_rms_m"] = float(np.sqrt(np.mean((np.interp(tr[span], t, x) - xr[span]) ** 2)))
     measured["history_rms_over_first_peak"] = measured["history_rms_m"] / ref
     measured["history_until_s"] = float(tr[span].max())
-    late, late_ref = (t > 0.45) & (t < 0.62), (tr > 0.45) & (tr < 0.62)
-    if t[-1] >= 0.62:
-        sp, spt = peak(t[late], x[late])
-        rp, rpt = peak(tr[late_ref], xr[late_ref])
-        measured.update(second_peak_m=sp, second_peak_time_s=spt, second_peak_rel_error=sp / rp - 1.0)
+    mine_late = local_peak(t, x, *SECOND_PEAK_WINDOW) if t[-1] >= SECOND_PEAK_WINDOW[1] else None
+    ref_late = local_peak(tr, xr, *SECOND_PEAK_WINDOW)
+    if mine_late is not None and ref_late is not None:
+        (sp, spt), (rp, rpt) = mine_late, ref_late
+        measured.update(second_peak_m=sp, second_peak_time_s=spt, second_peak_rel_error=sp / rp - 1.0,
+                        second_peak_time_error_s=spt - rpt)
         reference.update(second_peak_m=rp, second_peak_time_s=rpt)
     return {"kind": "elastic_baffle", "reference": reference, "measured": measured,
             "tolerance": 0.10, "passed": abs(err) <= 0.10}

@@ -44,7 +44,7 @@ def test_default_resolution_elastic_baffle_within_10_percent_of_the_pfem_peak(ba
 @pytest.mark.validation
 def test_default_resolution_elastic_baffle_follows_the_pfem_history_to_its_end(baffle):
     # the case runs to 0.7 s; measured: the whole history within 6.4 mm RMS of PFEM's to 0.69 s (13 % of its first
-    # peak), the first peak +7.2 %, the second 20.8 mm at 0.452 s against 17.9 mm at 0.584 s
+    # peak), the first peak +7.2 %, the second 20.3 mm at 0.624 s against 17.9 mm at 0.584 s
     m = baffle["measured"]
     assert m["history_until_s"] > 0.68 and m["history_rms_over_first_peak"] < 0.15, m
     assert abs(m["first_peak_rel_error"]) < 0.15 and abs(m["second_peak_rel_error"]) < 0.30, m
