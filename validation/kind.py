@@ -66,13 +66,13 @@ def peak(t: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 def local_peak(t: np.ndarray, y: np.ndarray, start: float, end: float) -> tuple[float, float] | None:
     """(largest local maximum strictly inside (start, end), its time), or None where the curve has none there: the
     largest value of a window alone would be its edge on a curve that falls into it or rises out of it."""
+    from scipy.signal import find_peaks
     inside = np.flatnonzero((t > start) & (t < end))
-    best = None
-    for i in inside:
-        if 0 < i < len(y) - 1 and t[i - 1] > start and t[i + 1] < end and y[i - 1] <= y[i] >= y[i + 1]:
-            if best is None or y[i] > y[best]:
-                best = i
-    return None if best is None else (float(y[best]), float(t[best]))
+    tops, _ = find_peaks(y[inside])          # never the window's first or last sample
+    if len(tops) == 0:
+        return None
+    best = inside[tops[np.argmax(y[inside][tops])]]
+    return float(y[best]), float(t[best])
 
 
 def figure():
