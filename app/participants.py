@@ -78,7 +78,7 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
     kinds = scene_kinds(case)
     services = case.services or Services()
     liveness = services.liveness()
-    secure = _client_keys(curve or services.curve, source) if endpoints else None
+    secure = _client_options(curve or services.curve, source) if endpoints else None
     with ExitStack() as stack:
         by_kind = {}
         if solid == "fmu":
@@ -97,25 +97,27 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
         yield [by_kind[k] for k in kinds]
 
 
-def _client_keys(directory: str | None, source: str):
-    """CURVE client options from a key directory (--curve / [services] curve), or None without one."""
-    if directory is None:
-        return None
+def _client_options(directory: str | None, source: str):
+    """The client socket options for services started by hand: CURVE keys from a key directory (--curve /
+    [services] curve; none without one) and this run's coupler session id, which binds each service to it."""
     from sphfsi.core.protocol import security
     try:
-        return security.client_options(security.load_client(directory))
+        keys = None if directory is None else security.load_client(directory)
     except security.KeyError_ as e:
         raise CaseError(f"{source}: CURVE keys ([services] curve or --curve): {e}") from None
+    return security.client_options(keys, security.new_session()), keys is not None
 
 
 @contextmanager
 def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict, secure):
-    """A service someone else started at `endpoint`; told to shut down after the run."""
+    """A service someone else started at `endpoint`; told to shut down after the run. `secure`: (the client
+    socket options, whether they hold CURVE keys)."""
     from sphfsi.coupler.remote import RemoteError, RemoteParticipant
+    options, curve = secure
     try:
-        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, secure=secure, **liveness)
+        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, secure=options, **liveness)
     except RemoteError as e:
-        hint = "" if secure is not None else " (a service started with --curve-secret answers only with --curve keys)"
+        hint = "" if curve else " (a service started with --curve-secret answers only with --curve keys)"
         raise CaseError(f"{source}: {e}{hint if e.code in ('timeout', 'connection_lost') else ''}") from None
     remote.timeout = None      # a long solve on the other side is not a failure
     try:

@@ -20,7 +20,7 @@ import time
 
 import zmq
 
-from sphfsi.core.protocol import wire
+from sphfsi.core.protocol import security, wire
 from sphfsi.core.protocol.sockets import set_socket_options
 
 DEFAULT_INTERVAL = 1.0     # [s] [services] heartbeat_interval
@@ -29,13 +29,16 @@ MISSED = 2.0               # a service silent for this many intervals is lost
 
 class Heartbeat:
     def __init__(self, endpoint: str, who: str, *, interval: float = DEFAULT_INTERVAL,
-                 coupler_timeout: float = 120.0, context: zmq.Context | None = None, secure=None):
+                 coupler_timeout: float = 120.0, context: zmq.Context | None = None, secure=None,
+                 identity: str | None = None):
         self.endpoint, self.who = endpoint, who
         self.interval = float(interval)
         self.coupler_timeout = float(coupler_timeout)
         self.context = context or zmq.Context.instance()
         self.secure = secure          # callable(socket) setting CurveZMQ client options, or None
         self.activity: dict | None = None
+        self.identity = identity      # the service's id (its handshake reply's): answers of any other are not its
+        self.foreign = 0              # answers that came from another process
         now = time.monotonic()
         self.last_answer = now        # the thread's view: when the service last answered
         self.counting_since = now     # silence before this (the coupler's own pause) does not count
@@ -66,15 +69,19 @@ class Heartbeat:
                     next_ping = now + period
                 if sock.poll(int(period * 1000) + 1, zmq.POLLIN):
                     while sock.poll(0, zmq.POLLIN):
-                        self._answer(sock.recv())
+                        self._answer(sock.recv(copy=False))
         except zmq.ZMQError:
             pass   # the context is being terminated at exit
         finally:
             sock.close(linger=0)
 
-    def _answer(self, data: bytes) -> None:
+    def _answer(self, frame) -> None:
+        if self.identity is not None and \
+                security.frame_property(frame, security.SERVICE_PROPERTY) != self.identity:
+            self.foreign += 1
+            return
         try:
-            reply = wire.decode_reply(data)
+            reply = wire.decode_reply(frame.buffer)
         except wire.WireError:
             return
         if reply.ok and isinstance(reply.result, dict):
@@ -93,6 +100,9 @@ class Heartbeat:
         silent = self.silent_for()
         if silent <= MISSED * self.interval:
             return None
+        if self.foreign:
+            return (f"has not answered heartbeats for {silent:.1f} s; {self.foreign} answer(s) came from another "
+                    f"process than the service (its id changed): an intrusion or a replaced service")
         doing = ""
         if self.activity is not None:
             pid = self.activity.get("pid")

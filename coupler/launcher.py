@@ -54,7 +54,7 @@ from sphfsi.core.protocol import security
 from sphfsi.core.protocol.contract import KINDS
 from sphfsi.core.protocol.service import EXIT_BIND_FAILED
 
-from .remote import DEFAULT_TIMEOUT, Channel, RemoteError, RemoteParticipant
+from .remote import DEFAULT_TIMEOUT, INTRUSION, Channel, RemoteError, RemoteParticipant
 
 DEFAULT_START_TIMEOUT = 60.0   # [s] for a service to answer its first handshake
 DEFAULT_STOP_TIMEOUT = 5.0     # [s] for a service to exit after shutdown (then SIGTERM, then SIGKILL)
@@ -104,7 +104,8 @@ class ServiceHandle:
         self.context = context
         self.max_message_bytes = max_message_bytes
         self.coupler_timeout = coupler_timeout
-        self.server_keys = self.client_keys = self.secure = None
+        self.server_keys = self.client_keys = self.secure = self.session = None
+        self._credentials_fd = None
         self.picked = endpoint is None
         self.endpoint = endpoint
         self.process = None
@@ -124,25 +125,32 @@ class ServiceHandle:
             cmd += ["--max-message-bytes", str(int(self.max_message_bytes))]
         if self.coupler_timeout is not None:
             cmd += ["--coupler-timeout", repr(float(self.coupler_timeout))]
+        if self._credentials_fd is not None:   # a descriptor number: nothing secret on the command line
+            cmd += ["--credentials-fd", str(self._credentials_fd)]
         return cmd
 
     def _start(self) -> None:
         if self.picked:
             self.endpoint = f"tcp://127.0.0.1:{free_loopback_port()}"
-        # per-launch credentials: the service's reach it through its environment, the client's stay here; on
-        # the loopback a password (nothing there to encrypt against, security.py), elsewhere CurveZMQ keys
+        # per-launch credentials: the service's reach it through an inherited pipe, the client's stay here; on
+        # the loopback a password (nothing there to encrypt against, security.py), elsewhere CurveZMQ keys. The
+        # session id binds the service to this coupler's sockets (all made with self.secure)
         if security.is_loopback(self.endpoint):
             self.server_keys = self.client_keys = security.ephemeral_password()
         else:
             self.server_keys, self.client_keys = security.ephemeral()
-        self.secure = security.client_options(self.client_keys)
+        self.session = security.new_session()
+        self.secure = security.client_options(self.client_keys, self.session)
         out = self.log
         # the service runs from this interpreter's environment, where sphfsi is installed; its keys travel in
-        # its environment, never on its command line
-        env = {**(self.env if self.env is not None else os.environ), **security.to_environment(self.server_keys)}
-        self.process = subprocess.Popen(self.command, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                                        stderr=subprocess.STDOUT if out is not None else None,
-                                        start_new_session=True)
+        # a pipe, never in its environment (/proc/PID/environ) or on its command line (ps)
+        self._credentials_fd = security.hand_over(self.server_keys)
+        try:
+            self.process = subprocess.Popen(self.command, env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+                                            stderr=subprocess.STDOUT if out is not None else None,
+                                            start_new_session=True, pass_fds=(self._credentials_fd,))
+        finally:
+            os.close(self._credentials_fd)
         _LAUNCHED.add(self.process)
         self.channel = Channel(self.endpoint, self.who, self.context, secure=self.secure)
 
@@ -174,6 +182,12 @@ class ServiceHandle:
             self._reap(0.0)
             raise ServiceStartError("start_failed", f"{self.who} at {self.endpoint}: unexpected handshake reply "
                                                     f"{reply.error if not reply.ok else info!r}", self.endpoint)
+        if info.get("pid") != self.process.pid:   # another process answers at the address this one was given
+            self._reap(0.0)
+            raise ServiceStartError(INTRUSION, f"{self.who} at {self.endpoint}: the handshake was answered by pid "
+                                               f"{info.get('pid')}, not by the service started as pid "
+                                               f"{self.process.pid}: another process holds the address",
+                                    self.endpoint)
         self.info = info
         return info
 
@@ -262,7 +276,7 @@ class ServiceGroup:
             handle.wait_ready(self.start_timeout)
         remote = RemoteParticipant(handle.endpoint, handle.kind, raw_case, source, timeout=self.timeout,
                                    long_timeout=self.long_timeout, process=handle.process, secure=handle.secure,
-                                   **self.liveness)
+                                   service_identity=handle.channel.service_identity, **self.liveness)
         self.remotes.append(remote)
         return remote
 

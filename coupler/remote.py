@@ -27,7 +27,9 @@ Errors: a participant failure in the service is raised here as ParticipantFailur
 bad input as sphfsi.core.case.CaseError(message); everything else as RemoteError (code, message naming the
 endpoint), in particular: the service does not answer within the timeout (code "timeout"), the connection is
 lost while waiting (service died or unreachable: "connection_lost"), the launched process has exited
-("service_exited"), a protocol version or kind mismatch ("version_mismatch", "wrong_kind"). An operation the
+("service_exited"), a protocol version or kind mismatch ("version_mismatch", "wrong_kind"), a reply from another
+process than the one the first reply came from ("intrusion": every reply carries its service's id as connection
+metadata, security.SERVICE_PROPERTY; a process that takes a dead service's address is not served the run). An operation the
 participant lacks or refuses is a RemoteUnsupported (a RemoteError and a NotImplementedError).
 
 Timeouts: `timeout` [s] bounds every request except initialise and advance; initialise waits `long_timeout`
@@ -48,7 +50,7 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from sphfsi.core.case import CaseError
-from sphfsi.core.protocol import wire
+from sphfsi.core.protocol import security, wire
 from sphfsi.core.protocol.contract import OPERATIONS, ParticipantFailure, points
 from sphfsi.core.protocol.service import DEFAULT_COUPLER_TIMEOUT
 from sphfsi.core.protocol.sockets import heartbeat_address, set_socket_options
@@ -61,6 +63,7 @@ DEFAULT_TIMEOUT = 60.0   # [s] ordinary requests (numba may compile on a service
 # compile numba kernels, hence the floor); a service that computes without end is declared stuck after it
 ADVANCE_TIMEOUT_FLOOR = 300.0
 ADVANCE_TIMEOUT_FACTOR = 20.0
+INTRUSION = "intrusion"  # error code: a reply from another process than the service's
 _SLICE = 0.1             # [s] the longest wait between checks of the connection and of the service process
 
 
@@ -85,7 +88,8 @@ class Channel:
     """One REQ connection to a service endpoint: request() sends one request and waits for its reply.
     `who` names the service in messages ("solid service")."""
 
-    def __init__(self, endpoint: str, who: str = "service", context: zmq.Context | None = None, secure=None):
+    def __init__(self, endpoint: str, who: str = "service", context: zmq.Context | None = None, secure=None,
+                 service_identity: str | None = None):
         self.endpoint = endpoint
         self.secure = secure   # callable(socket) setting CurveZMQ client options before connecting, or None
         self.who = who
@@ -95,6 +99,9 @@ class Channel:
         self.seq = 0
         self.stats = TransportStats()
         self.last_round_trip = 0.0
+        # the id the service's first reply carried (security.SERVICE_PROPERTY), or the one known from its launch:
+        # every reply must carry it
+        self.service_identity = service_identity
         self._open()
 
     def _open(self) -> None:
@@ -122,7 +129,7 @@ class Channel:
             self.sock.setsockopt(zmq.RCVTIMEO, ms)
             self._receive_timeout = ms
         try:
-            return self.sock.recv()
+            return self.sock.recv(copy=False)
         except zmq.Again:
             return None
 
@@ -196,8 +203,9 @@ class Channel:
             if not isinstance(e, RemoteError) and self.sock is not None:
                 self.reset()
             raise
+        self._check_identity(security.frame_property(answer, security.SERVICE_PROPERTY), op)
         try:
-            reply = wire.decode_reply(answer)
+            reply = wire.decode_reply(answer.buffer)
         except wire.WireError as e:
             if e.code == wire.VERSION_MISMATCH:
                 raise RemoteError(wire.VERSION_MISMATCH,
@@ -212,6 +220,18 @@ class Channel:
         if record:
             self.stats.add(op, self.last_round_trip, reply.busy)
         return reply
+
+    def _check_identity(self, identity: str | None, op: str) -> None:
+        """Every reply comes from the service process the first one came from: a REQ socket reconnects by itself
+        to whatever listens at the endpoint, so a process that took the address after the service died (or a
+        forged service) would otherwise be served the run."""
+        if self.service_identity is None:
+            self.service_identity = identity
+            return
+        if identity != self.service_identity:
+            raise RemoteError(INTRUSION, f"{self.who} at {self.endpoint}: the reply to '{op}' comes from another "
+                                         f"process than the service this run started with (its id changed): an "
+                                         f"intrusion or a replaced service; the run stops", self.endpoint)
 
     def _fail(self, code: str, message: str) -> RemoteError:
         self.reset()
@@ -284,7 +304,7 @@ class RemoteParticipant:
                  timeout: float | None = DEFAULT_TIMEOUT, long_timeout: float | None = None, process=None,
                  context: zmq.Context | None = None, heartbeat_interval: float | None = DEFAULT_INTERVAL,
                  coupler_timeout: float = DEFAULT_COUPLER_TIMEOUT, advance_timeout: float | None = None,
-                 secure=None):
+                 secure=None, service_identity: str | None = None):
         self.endpoint = endpoint
         self.kind = kind
         self.raw_case = raw_case
@@ -301,7 +321,7 @@ class RemoteParticipant:
         self._answers: dict[str, list] = {}   # op -> [answer, service seconds not yet accounted]
         self._fetched: list[str] = []         # answers the coupler has asked for (and got) after an advance
         self._expected = None                 # (time, ops): read once after the advance that reaches time
-        self._channel = Channel(endpoint, self.who, context, secure=secure)
+        self._channel = Channel(endpoint, self.who, context, secure=secure, service_identity=service_identity)
         try:
             info = self._call("handshake", timeout=timeout)
             if not isinstance(info, dict) or not isinstance(info.get("capabilities"), list):
@@ -323,7 +343,8 @@ class RemoteParticipant:
         self.batching = "batch" in (info.get("service_operations") or ())
         if heartbeat_interval is not None and "heartbeat" in (info.get("service_operations") or ()):
             self.heartbeat = Heartbeat(self._heartbeat_endpoint(info), self.who, interval=heartbeat_interval,
-                                       coupler_timeout=coupler_timeout, context=context, secure=secure)
+                                       coupler_timeout=coupler_timeout, context=context, secure=secure,
+                                       identity=self._channel.service_identity)
 
     def _heartbeat_endpoint(self, info: dict) -> str:
         """Where the service answers heartbeats while it computes: its heartbeat endpoint (the handshake's; for tcp

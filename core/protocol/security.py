@@ -6,19 +6,27 @@ credentials; a client without them completes no handshake: it gets no answer and
   password authenticates the connection and the traffic then goes unencrypted. Only root can read loopback
   traffic, and root can read the processes' memory too, so encryption there protected nothing more, while it
   cost most of a large message's round trip (benchmarks/round_trip.py: 66 KB each way 0.35 ms with CurveZMQ
-  against 0.14 ms with the password, 264 KB 1.02 against 0.22 ms). The password reaches the child in its
-  environment (PASSWORD_ENV), as the keys did;
+  against 0.14 ms with the password, 264 KB 1.02 against 0.22 ms);
 - CurveZMQ (every message authenticated and encrypted) for services started by hand, which may be on other
   hosts: a server key pair and a set of allowed client public keys. `sphfsi keys generate DIR` writes
   server.key / server.key_secret and client.key / client.key_secret (zmq.auth's certificate files); `serve
   --curve-secret DIR/server.key_secret --allow DIR/client.key` and `run --curve DIR` (the client's secret and
   the server's public key) use them. A launched service bound elsewhere than the loopback gets fresh CurveZMQ
-  keys (ephemeral()), handed over in its environment (SERVER_SECRET_ENV, ALLOWED_ENV).
-Credentials never travel on a command line, where `ps` shows them.
+  keys (ephemeral()).
+A launched service's credentials reach it through an inherited pipe (`--credentials-fd N`, to_text/read_handed):
+never on its command line, where `ps` shows them, nor in its environment, which /proc/PID/environ keeps readable
+to every process of the user for the process's whole life even after the variable is removed.
+
+One coupler session per service: every client socket carries the coupler's session id as ZMTP connection metadata
+(SESSION_PROPERTY, set by client_options); the service's first authenticated handshake binds it to that id and
+from then on it answers no message of any other connection (service.py). Each service socket carries a random
+id of its own (SERVICE_PROPERTY), so that the coupler can tell that every reply comes from the service it
+initialised (coupler/remote.py): a process that took the service's address after it died is told apart.
 
 Binding a non-loopback address without CURVE is refused unless the operator says --insecure (check_bind).
 """
 import ipaddress
+import json
 import os
 import secrets
 from dataclasses import dataclass
@@ -28,10 +36,10 @@ import zmq
 import zmq.auth
 from zmq.auth.thread import ThreadAuthenticator
 
-SERVER_SECRET_ENV = "SPHFSI_CURVE_SERVER_SECRET"   # z85 server secret key of a launched service
-ALLOWED_ENV = "SPHFSI_CURVE_ALLOWED"               # z85 client public keys it admits, comma-separated
-PASSWORD_ENV = "SPHFSI_SERVICE_PASSWORD"           # the ZAP PLAIN password of a service launched on loopback
 PLAIN_USER = b"sphfsi-coupler"
+SESSION_PROPERTY = "X-Sphfsi-Session"   # connection metadata: the coupler session a client socket belongs to
+SERVICE_PROPERTY = "X-Sphfsi-Service"   # connection metadata: which service process a reply comes from
+MAX_HANDED_BYTES = 65536                # credentials handed through a pipe: a few hundred bytes
 
 
 class KeyError_(ValueError):
@@ -74,31 +82,82 @@ def ephemeral() -> tuple[ServerKeys, ClientKeys]:
             ClientKeys(client_public, client_secret, server_public))
 
 
-def to_environment(keys: ServerKeys | Password) -> dict:
+def new_session() -> str:
+    """A fresh coupler session id (128 random bits): what binds a service to the coupler that first spoke to it."""
+    return secrets.token_hex(16)
+
+
+def to_text(keys: ServerKeys | Password) -> str:
+    """The credentials a launcher hands a service through its pipe (one JSON line)."""
     if isinstance(keys, Password):
-        return {PASSWORD_ENV: keys.password.decode()}
-    return {SERVER_SECRET_ENV: keys.secret.decode(), ALLOWED_ENV: ",".join(k.decode() for k in keys.allowed)}
+        return json.dumps({"password": keys.password.decode()})
+    return json.dumps({"secret": keys.secret.decode(), "allowed": sorted(k.decode() for k in keys.allowed)})
 
 
-def from_environment(environ=os.environ) -> ServerKeys | Password | None:
-    """The credentials a launcher handed over (removed from the environment once read), or None."""
-    password = environ.pop(PASSWORD_ENV, None)
-    secret = environ.pop(SERVER_SECRET_ENV, None)
-    allowed = environ.pop(ALLOWED_ENV, None)
+def from_text(text: str) -> ServerKeys | Password:
+    """Credentials handed over by a launcher (to_text's form). Raises KeyError_ naming what is wrong (never the
+    secret itself)."""
+    try:
+        data = json.loads(text)
+    except ValueError:
+        raise KeyError_("the handed-over credentials are not JSON") from None
+    if not isinstance(data, dict) or not data:
+        raise KeyError_("the handed-over credentials must be a map with 'password' or 'secret'")
+    password, secret, allowed = data.get("password"), data.get("secret"), data.get("allowed", [])
+    unknown = sorted(set(data) - {"password", "secret", "allowed"})
+    if unknown:
+        raise KeyError_(f"the handed-over credentials hold unknown field(s) {', '.join(unknown)}")
     if password is not None:
         if secret is not None:
-            raise KeyError_(f"{PASSWORD_ENV} and {SERVER_SECRET_ENV} are both set: give one")
-        if len(password) < 16:
-            raise KeyError_(f"{PASSWORD_ENV}: {len(password)} characters, too short to guard a service "
-                            f"(at least 16)")
+            raise KeyError_("the handed-over credentials give both a password and a secret key: give one")
+        if not isinstance(password, str) or len(password) < 16:
+            raise KeyError_(f"the handed-over password: {len(password) if isinstance(password, str) else 0} "
+                            f"characters, too short to guard a service (at least 16)")
         return Password(password.encode())
-    if secret is None:
-        return None
+    if not isinstance(secret, str):
+        raise KeyError_("the handed-over credentials give neither a password nor a secret key")
     try:
         public = zmq.curve_public(secret.encode())
     except (zmq.ZMQError, ValueError):
-        raise KeyError_(f"{SERVER_SECRET_ENV}: not a CurveZMQ secret key (40 z85 characters)") from None
-    return ServerKeys(public, secret.encode(), frozenset(k.encode() for k in (allowed or "").split(",") if k))
+        raise KeyError_("the handed-over secret key is not a CurveZMQ secret key (40 z85 characters)") from None
+    if not isinstance(allowed, list) or not all(isinstance(k, str) for k in allowed):
+        raise KeyError_("the handed-over 'allowed' must be a list of z85 public keys")
+    return ServerKeys(public, secret.encode(), frozenset(k.encode() for k in allowed))
+
+
+def read_handed(fd: int) -> ServerKeys | Password:
+    """Read the credentials a launcher wrote into the pipe `fd` (then closed here). Raises KeyError_."""
+    try:
+        with os.fdopen(fd, "rb", closefd=True) as pipe:
+            data = pipe.read(MAX_HANDED_BYTES + 1)
+    except OSError as e:
+        raise KeyError_(f"--credentials-fd {fd}: cannot be read ({e.strerror or e})") from None
+    if len(data) > MAX_HANDED_BYTES:
+        raise KeyError_(f"--credentials-fd {fd}: more than {MAX_HANDED_BYTES} bytes, not credentials")
+    try:
+        return from_text(data.decode())
+    except UnicodeDecodeError:
+        raise KeyError_(f"--credentials-fd {fd}: not text") from None
+
+
+def hand_over(keys: ServerKeys | Password) -> int:
+    """A pipe holding `keys` for a child to read: returns its read end (to pass with pass_fds and close after the
+    child started); the write end is already closed, so the child reads to the end of the credentials."""
+    data = to_text(keys).encode()
+    read_end, write_end = os.pipe()
+    try:
+        os.write(write_end, data)   # far below the pipe's buffer: does not block
+    finally:
+        os.close(write_end)
+    return read_end
+
+
+def frame_property(frame, name: str) -> str | None:
+    """A connection-metadata property of a received zmq.Frame, None where the peer did not set it."""
+    try:
+        return frame.get(name)
+    except zmq.ZMQError:
+        return None
 
 
 def _load(path, secret: bool) -> tuple[bytes, bytes | None]:
@@ -173,18 +232,19 @@ class ServerGuard:
         self.auth.stop()
 
 
-def client_options(keys: ClientKeys | Password):
-    """A callable setting a client's PLAIN or CURVE options on a socket (before it connects)."""
-    if isinstance(keys, Password):
-        def apply_password(sock: zmq.Socket) -> None:
+def client_options(keys: ClientKeys | Password | None, session: str | None = None):
+    """A callable setting a client socket's options before it connects: the PLAIN or CURVE credentials (none for a
+    service served unauthenticated) and the coupler session id every socket of one coupler carries."""
+    def apply(sock: zmq.Socket) -> None:
+        if session is not None:
+            sock.setsockopt(zmq.METADATA, f"{SESSION_PROPERTY}:{session}".encode())
+        if isinstance(keys, Password):
             sock.plain_username = PLAIN_USER
             sock.plain_password = keys.password
-        return apply_password
-
-    def apply(sock: zmq.Socket) -> None:
-        sock.curve_secretkey = keys.secret
-        sock.curve_publickey = keys.public
-        sock.curve_serverkey = keys.server_public
+        elif keys is not None:
+            sock.curve_secretkey = keys.secret
+            sock.curve_publickey = keys.public
+            sock.curve_serverkey = keys.server_public
     return apply
 
 

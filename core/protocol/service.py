@@ -40,7 +40,7 @@ from sphfsi.core.case import CaseError, validate_case
 from . import security, wire
 from .contract import OPERATIONS, BadValues, ParticipantFailure, offered_operations, points
 from .sockets import (DEFAULT_MAX_MESSAGE_BYTES, HEARTBEAT_MAX_MESSAGE_BYTES, heartbeat_bind_address,
-                      set_socket_options)
+                      set_service_socket_options)
 
 DEFAULT_IDLE_GRACE = 2.0       # [s] a service without any coupler connection waits this long for one to return
 # [s] how long a service waits without any word from its coupler (requests or heartbeats) before it exits, unless
@@ -116,6 +116,30 @@ def _one_request(frames: list[bytes]):
         return None, wire.encode_error(e.seq, e.code, str(e))
 
 
+_UNBOUND = object()   # Service.session before the first handshake
+
+
+def _admitted(service: "Service", frames: list, log) -> bool:
+    """Whether a message (zmq.Frames, copy=False) is the session's to answer: any authenticated message before
+    the first handshake, afterwards only those of connections carrying the session id that handshake's
+    connection carried (security.SESSION_PROPERTY; a client that sets none binds the service to clients that
+    set none). Others are dropped, the first one logged."""
+    if service.session is _UNBOUND:
+        return True
+    if security.frame_property(frames[-1], security.SESSION_PROPERTY) == service.session:
+        return True
+    service.ignored += 1
+    if service.ignored == 1:
+        log("a message from outside this service's coupler session was ignored (and any that follow)")
+    return False
+
+
+def _bind_session(service: "Service", frames: list, req) -> None:
+    """The first handshake binds the service to the session id its connection carries."""
+    if service.session is _UNBOUND and req is not None and req.op == "handshake":
+        service.session = security.frame_property(frames[-1], security.SESSION_PROPERTY)
+
+
 class _BatchItemFailed(Exception):
     def __init__(self, op: str, index: int, cause: Exception, done: list):
         super().__init__(str(cause))
@@ -136,6 +160,11 @@ class Service:
         self.stopping = False
         self.served = 0
         self.heartbeat_endpoint = None   # where the watch thread answers heartbeats (the handshake says it)
+        # the coupler session this service serves (security.SESSION_PROPERTY of its first authenticated
+        # handshake), _UNBOUND until then; messages of any other connection get nothing from then on
+        self.session = _UNBOUND
+        self.ignored = 0                 # messages from outside the session, dropped
+        self.identity = security.new_session()   # this process's id on its replies (security.SERVICE_PROPERTY)
         # what the service is doing, read by the heartbeat answers of the watch thread (assigned whole)
         self.working = False
         self.current_op = None
@@ -265,8 +294,12 @@ class Service:
             raise ServiceError(wire.BAD_MESSAGE, "initialise takes 2 arguments: the raw case (a map) and the "
                                                  "source name (a string)")
         raw, source = args
-        # the participant is replaced only by one that initialised: a bad case (from whomever) changes nothing
+        # the participant is made only from a case that initialises: a bad case changes nothing
         case = validate_case(raw, source)
+        if self.participant is not None:   # one participant per session: a second case would swap the physics
+            raise ServiceError(wire.ALREADY_INITIALISED, f"initialise: the {self.kind} participant is already "
+                                                         f"initialised from {self.source}; a service serves one "
+                                                         f"run (start another service for another case)")
         participant = self.factory(case, source)
         info = participant.initialise()
         self.participant, self.source, self.end_time = participant, source, case.case.end_time
@@ -380,7 +413,7 @@ class _Watch(threading.Thread):
     # ------------------------------------------------------------------------------------------ the thread
     def run(self) -> None:
         sock = self.ctx.socket(zmq.ROUTER)
-        set_socket_options(sock, HEARTBEAT_MAX_MESSAGE_BYTES)
+        set_service_socket_options(sock, self.service.identity, HEARTBEAT_MAX_MESSAGE_BYTES)
         if self.guard_socket is not None:
             self.guard_socket(sock)
         try:
@@ -406,7 +439,10 @@ class _Watch(threading.Thread):
                 self.heard = now   # this process was stopped (SIGSTOP, a sleeping host): nobody's silence to blame
             tick = now
             while ready and sock.poll(0, zmq.POLLIN):
-                envelope, body = _envelope(sock.recv_multipart())
+                frames = sock.recv_multipart(copy=False)
+                if not _admitted(self.service, frames, self.log):
+                    continue
+                envelope, body = _envelope([f.bytes for f in frames])
                 self.heard = now
                 sock.send_multipart(envelope + [self.answer(body)])
             self.peers.update()
@@ -480,7 +516,7 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
     parent = _ParentWatch(parent_pid, pdeathsig) if parent_pid else None
     cpu_share.set_run_root(parent_pid)   # the coupler and the other services take turns with this one
     sock = ctx.socket(zmq.ROUTER)
-    set_socket_options(sock, max_message_bytes)
+    set_service_socket_options(sock, service.identity, max_message_bytes)
     sock.setsockopt(zmq.RCVHWM, MAX_WAITING)   # a flood waits in its sender, not in this process's memory
     if guard is not None:
         guard.apply(sock)
@@ -507,12 +543,15 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
         sock.setsockopt(zmq.RCVTIMEO, _POLL_MS)
         while watch.is_alive():
             try:
-                frames = sock.recv_multipart()
+                frames = sock.recv_multipart(copy=False)
             except zmq.Again:
                 continue
-            envelope, body = _envelope(frames)
+            if not _admitted(service, frames, log):
+                continue
+            envelope, body = _envelope([f.bytes for f in frames])
             watch.word()
             req, reply = _one_request(body)   # read once: a heartbeat here is the watch thread's to answer
+            _bind_session(service, frames, req)
             if reply is None:
                 reply = watch.heartbeat(req) if req.op == "heartbeat" else service.answer(req)
             sock.send_multipart(envelope + [reply])
@@ -563,6 +602,8 @@ def add_serve_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--heartbeat-port", type=int, default=None, metavar="PORT",
                     help="port of the heartbeat endpoint on the same host (tcp; default: one the system picks; the "
                          "handshake tells the coupler), e.g. to open in a firewall beside the endpoint's")
+    ap.add_argument("--credentials-fd", type=int, default=None, metavar="FD",
+                    help="read the credentials a launcher hands over from this inherited pipe (sphfsi run does it)")
     ap.add_argument("--insecure", action="store_true",
                     help="allow binding an address other hosts can reach without CURVE (warns)")
     add_threads_argument(ap)
@@ -574,9 +615,13 @@ EXIT_BAD_INPUT = 2   # a service's options or keys cannot be used
 
 
 def _keys(args):
-    """The credentials of this service: handed over by a launcher in the environment (a password or CurveZMQ
-    keys), or CurveZMQ keys from files."""
-    keys = security.from_environment()
+    """The credentials of this service: handed over by a launcher through an inherited pipe (a password or
+    CurveZMQ keys), or CurveZMQ keys from files."""
+    keys = None
+    if args.credentials_fd is not None:
+        if args.curve_secret is not None:
+            raise security.KeyError_("--credentials-fd and --curve-secret: give one")
+        keys = security.read_handed(args.credentials_fd)
     if args.curve_secret is not None:
         keys = security.load_server(args.curve_secret, args.allow)
     elif args.allow:
@@ -607,8 +652,8 @@ def run_serve(kind: str, factory, args) -> int:
             return EXIT_BAD_INPUT
     if isinstance(keys, security.Password) and not security.is_loopback(args.endpoint):
         print(f"{kind} service: error: {args.endpoint} is reachable from other hosts, where a password would "
-              f"travel in plain text: give CurveZMQ keys (--curve-secret, --allow) instead of "
-              f"{security.PASSWORD_ENV}", file=sys.stderr, flush=True)
+              f"travel in plain text: give CurveZMQ keys (--curve-secret, --allow) instead of a password",
+              file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     refusal = security.check_bind(args.endpoint, keys is not None, args.insecure)
     if refusal:

@@ -6,6 +6,8 @@ connection after its timeout whichever side was paused, and report it only as a 
 """
 import zmq
 
+from .security import SERVICE_PROPERTY
+
 # [bytes] the largest message a service takes unless told otherwise (its launcher sizes it from the case): a
 # case file is at most 1 MB, an interface array of 100 000 points 1.6 MB
 DEFAULT_MAX_MESSAGE_BYTES = 64 * 1024 * 1024
@@ -17,6 +19,19 @@ def set_socket_options(sock: zmq.Socket, max_message_bytes: int | None = None) -
     sock.setsockopt(zmq.LINGER, 0)
     if max_message_bytes is not None:
         sock.setsockopt(zmq.MAXMSGSIZE, int(max_message_bytes))
+
+
+# [ms] how long a connection may take to complete its ZMTP (and PLAIN or CURVE) handshake: a peer that opens a
+# connection and says nothing is dropped after this, not after libzmq's default 30 s
+HANDSHAKE_INTERVAL_MS = 3000
+
+
+def set_service_socket_options(sock: zmq.Socket, identity: str, max_message_bytes: int | None = None) -> None:
+    """A service socket's options: set_socket_options's, a short handshake interval, and the service's own id as
+    connection metadata (security.SERVICE_PROPERTY) on every reply it sends."""
+    set_socket_options(sock, max_message_bytes)
+    sock.setsockopt(zmq.HANDSHAKE_IVL, HANDSHAKE_INTERVAL_MS)
+    sock.setsockopt(zmq.METADATA, f"{SERVICE_PROPERTY}:{identity}".encode())
 
 
 # [bytes] a heartbeat request is a few dozen bytes: a peer sending more to the heartbeat endpoint is disconnected

@@ -48,8 +48,9 @@ BAD_INPUT = "bad_input"                    # CaseError / ValueError: the case or
 PARTICIPANT_FAILURE = "participant_failure"  # ParticipantFailure: the participant became unstable (has `time`)
 INTERNAL = "internal"                      # anything else raised inside the service (exception text)
 BUSY = "busy"                              # too many requests already waiting for the service (flood guard)
+ALREADY_INITIALISED = "already_initialised"  # a second initialise: a service serves one run
 ERROR_CODES = (BAD_MESSAGE, VERSION_MISMATCH, UNKNOWN_OPERATION, NOT_SUPPORTED, NOT_INITIALISED, BAD_INPUT,
-               PARTICIPANT_FAILURE, INTERNAL, BUSY)
+               PARTICIPANT_FAILURE, INTERNAL, BUSY, ALREADY_INITIALISED)
 
 _ARRAY_KINDS = "biufc"
 

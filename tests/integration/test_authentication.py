@@ -175,31 +175,52 @@ def test_wrong_key_files_are_one_line_exit_2(tmp_path):
     assert result.returncode == 2 and "bad.key_secret" in result.stderr and "Traceback" not in result.stderr
 
 
+def _serve_with_handed(endpoint: str, text: str, *extra) -> subprocess.CompletedProcess:
+    """`sphfsi serve solid` given `text` through an inherited pipe, as a launcher hands credentials over."""
+    read_end, write_end = os.pipe()
+    os.write(write_end, text.encode())
+    os.close(write_end)
+    try:
+        return subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint,
+                               "--credentials-fd", str(read_end), *extra], capture_output=True, text=True,
+                              timeout=60, pass_fds=(read_end,))
+    finally:
+        os.close(read_end)
+
+
 def test_a_password_is_never_served_where_other_hosts_reach(tmp_path):
     endpoint = f"tcp://0.0.0.0:{free_loopback_port()}"
-    env = {**os.environ, security.PASSWORD_ENV: "a-password-long-enough-to-be-taken"}
-    result = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint", endpoint, "--insecure"],
-                            capture_output=True, text=True, timeout=60, env=env)
+    result = _serve_with_handed(endpoint, '{"password": "a-password-long-enough-to-be-taken"}', "--insecure")
     assert result.returncode == 2 and "plain text" in result.stderr and "--curve-secret" in result.stderr
     assert "Traceback" not in result.stderr
 
 
-@pytest.mark.parametrize("environment, named", [
-    ({security.PASSWORD_ENV: "qx7Zr9"}, "too short"),
-    ({security.PASSWORD_ENV: "a-password-long-enough-to-be-taken", security.SERVER_SECRET_ENV: "x" * 40}, "both set"),
+@pytest.mark.parametrize("text, named", [
+    ('{"password": "qx7Zr9"}', "too short"),
+    ('{"password": "a-password-long-enough-to-be-taken", "secret": "' + "x" * 40 + '"}', "both"),
+    ('{"secret": "' + "x" * 39 + '"}', "not a CurveZMQ secret key"),
+    ("not json at all", "not JSON"),
+    ('{"password": "a-password-long-enough-to-be-taken", "extra": 1}', "unknown field"),
 ])
-def test_unusable_handed_over_credentials_are_one_line_exit_2(environment, named):
-    env = {**os.environ, **environment}
+def test_unusable_handed_over_credentials_are_one_line_exit_2(text, named):
+    result = _serve_with_handed(f"tcp://127.0.0.1:{free_loopback_port()}", text)
+    assert result.returncode == 2 and named in result.stderr
+    assert "Traceback" not in result.stderr and "qx7Zr9" not in result.stderr
+    assert "a-password-long-enough" not in result.stderr
+
+
+def test_an_unreadable_credentials_descriptor_is_one_line_exit_2():
     result = subprocess.run([sys.executable, "-m", "sphfsi", "serve", "solid", "--endpoint",
-                             f"tcp://127.0.0.1:{free_loopback_port()}"], capture_output=True, text=True, timeout=60,
-                            env=env)
-    assert result.returncode == 2 and named in result.stderr and security.PASSWORD_ENV in result.stderr
-    assert "Traceback" not in result.stderr and environment[security.PASSWORD_ENV] not in result.stderr
+                             f"tcp://127.0.0.1:{free_loopback_port()}", "--credentials-fd", "97"],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "--credentials-fd 97" in result.stderr and "Traceback" not in result.stderr
 
 
-def _handshake(endpoint: str, password: bytes | None) -> bool:
+def _handshake(endpoint: str, password: bytes | None, session: str | None = None) -> bool:
     sock = zmq.Context.instance().socket(zmq.REQ)
     sock.setsockopt(zmq.LINGER, 0)
+    if session is not None:
+        sock.setsockopt(zmq.METADATA, f"{security.SESSION_PROPERTY}:{session}".encode())
     if password is not None:
         sock.plain_username, sock.plain_password = security.PLAIN_USER, password
     sock.connect(endpoint)
@@ -213,7 +234,10 @@ def test_launched_loopback_service_answers_the_run_password_only():
     handle = launch("solid")
     try:
         assert isinstance(handle.client_keys, security.Password)   # on loopback: no encryption to pay for
-        assert _handshake(handle.endpoint, handle.client_keys.password)
+        assert _handshake(handle.endpoint, handle.client_keys.password, handle.session)
+        # the password alone no longer reaches it: the launch handshake bound it to this coupler's session
+        assert not _handshake(handle.endpoint, handle.client_keys.password)
+        assert not _handshake(handle.endpoint, handle.client_keys.password, security.new_session())
         assert not _handshake(handle.endpoint, None)
         assert not _handshake(handle.endpoint, b"wrong" + handle.client_keys.password)
         assert "<hidden>" in repr(handle.client_keys)

@@ -6,6 +6,7 @@ import pytest
 
 from sphfsi.core.protocol import wire
 from sphfsi.core.protocol.contract import OPERATIONS
+from sphfsi.coupler.launcher import ServiceGroup
 from support.services import ask, raw_socket, req
 
 
@@ -27,7 +28,10 @@ def bad_case(raw):
 
 
 def _initialised(sock, raw):
-    assert ask(sock, req(100, "initialise", raw, "plate.toml"))["ok"]
+    """The service's participant initialised from `raw`: now, or by an earlier test (a service serves one run:
+    its second initialise is refused, the participant it has keeps serving)."""
+    reply = ask(sock, req(100, "initialise", raw, "plate.toml"))
+    assert reply.get("ok") or reply["error"]["code"] == wire.ALREADY_INITIALISED
 
 
 def _failed_initialise(sock, bad_case):
@@ -51,7 +55,8 @@ def requests(raw, bad_case) -> dict:
         # a failed initialise changes nothing: the participant initialised before it still serves
         "advance after a failed initialise": ((req(8, "advance", 0.001),), None, 8, "failed"),
         "probe_values after a failed initialise": ((req(9, "probe_values"),), None, 9, "failed"),
-        "initialise after a failed one": ((req(10, "initialise", raw, "plate.toml"),), None, 10, "failed"),
+        "initialise after a failed one": ((req(10, "initialise", raw, "plate.toml"),), wire.ALREADY_INITIALISED, 10,
+                                          "failed"),
         "advance without a time": ((req(11, "advance"),), wire.BAD_MESSAGE, 11, "initialised"),
         "advance to a string": ((req(12, "advance", "soon"),), wire.BAD_MESSAGE, 12, "initialised"),
         "advance with two arguments": ((req(13, "advance", 0.001, 2),), wire.BAD_MESSAGE, 13, "initialised"),
@@ -122,9 +127,20 @@ def test_batch_is_a_service_operation(sock):
 
 
 @pytest.fixture
-def batch(sock, raw):
+def fresh_sock(raw):
+    """A socket to a service of its own, just initialised from `raw` (at t = 0: a service serves one run)."""
+    with ServiceGroup(liveness={"coupler_timeout": 3600.0}) as group:
+        handle = group.launch("solid")
+        s = raw_socket(handle.endpoint, handle.secure)
+        assert ask(s, req(100, "initialise", raw, "plate.toml"))["ok"]
+        yield s
+        s.close(linger=0)
+
+
+@pytest.fixture
+def batch(fresh_sock):
     """An initialised participant, a batch of four items sent to it: (n interface particles, reply)."""
-    _initialised(sock, raw)
+    sock = fresh_sock
     n = ask(sock, req(3, "interface_size"))["ok"]
     loads = np.full((n, 2), 0.5)
     reply = ask(sock, req(4, "batch", [["set_interface_loads", [loads]], ["advance", [0.001]],
@@ -140,16 +156,16 @@ def test_batch_answers_each_item_with_its_result_and_busy_time(batch):
     assert sum(r[1] for r in results) <= reply["busy"]
 
 
-def test_batch_answers_are_the_participants_own(sock, batch):
+def test_batch_answers_are_the_participants_own(fresh_sock, batch):
     _, reply = batch
-    alone = ask(sock, req(5, "probe_values"))["ok"]
+    alone = ask(fresh_sock, req(5, "probe_values"))["ok"]
     np.testing.assert_array_equal(np.asarray(reply["ok"][2][0]), np.asarray(alone))
 
 
 @pytest.fixture
-def failed_batch(sock, raw):
+def failed_batch(fresh_sock):
     """An initialised participant sent a batch whose second item fails: the reply."""
-    _initialised(sock, raw)
+    sock = fresh_sock
     n = ask(sock, req(3, "interface_size"))["ok"]
     return ask(sock, req(6, "batch", [["advance", [0.002]], ["set_interface_loads", [np.ones((n + 1, 2))]],
                                       ["advance", [0.003]]]))
@@ -161,8 +177,8 @@ def test_failing_batch_item_is_named_by_operation_and_index(failed_batch):
     assert error["index"] == 1 and "interface" in error["message"]
 
 
-def test_batch_items_before_the_failing_one_took_effect(sock, failed_batch):
-    steps = ask(sock, req(7, "advance", 0.002))["ok"]
+def test_batch_items_before_the_failing_one_took_effect(fresh_sock, failed_batch):
+    steps = ask(fresh_sock, req(7, "advance", 0.002))["ok"]
     assert sum(steps.values()) == 0                     # already at 0.002: the first item had advanced
 
 
