@@ -15,6 +15,7 @@ run that stops raises RunFailed (ParticipantLost when a participant was lost), i
 import json
 import math
 import os
+import tempfile
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,6 +102,11 @@ def usable_out_dir(out: Path, what: str) -> Path:
         raise CaseError(f"{what} {out}: cannot be created, {parent} is a file")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise CaseError(f"{what} {out}: {parent} is not writable")
+    try:   # what access() cannot see (root on /proc, a read-only mount): an unnamed file, gone when closed
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as e:
+        raise CaseError(f"{what} {out}: {parent} is not writable: no file can be made there ({e.strerror or e})") from None
     return out
 
 

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from sphfsi.core.output import checkpoint as files
+from sphfsi.core.output.errors import writes
 from sphfsi.core.output.signals import uninterrupted
 
 FORMAT = "sphfsi-run-checkpoint-1"
@@ -71,6 +72,7 @@ class Checkpoints:
         self._commit(t, content, start)
 
     @uninterrupted   # a Ctrl-C or SIGTERM waits for the file and the count of it (run.json's "last" is on disk)
+    @writes(lambda self: files.folder(self.out_dir))
     def _commit(self, t: float, content: dict, start: float) -> None:
         _, size = files.write(self.out_dir, self.sequence, content)
         self.seconds += time.perf_counter() - start

@@ -27,6 +27,7 @@ from sphfsi.core.case.load import FIDELITIES
 from sphfsi.core.output.lock import RunLock
 from sphfsi.core.protocol.contract import KINDS
 from sphfsi.core.protocol.service import add_serve_arguments, add_threads_argument
+from sphfsi.core.protocol.sockets import endpoint_problem
 
 from .api import usable_out_dir
 from .participants import SOLIDS, TRANSPORTS, in_process
@@ -34,6 +35,7 @@ from .participants import SOLIDS, TRANSPORTS, in_process
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
 EXIT_PARTICIPANT_LOST = 4  # a service or the FMU failed or went away: the infrastructure, not the physics
+EXIT_OUTPUT_FAILED = 5     # an output file could not be written (disk full, removed, not writable, I/O error)
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143      # 128 + SIGTERM
 EXIT_BROKEN_PIPE = 141   # 128 + SIGPIPE, as a program killed by it
@@ -237,6 +239,9 @@ def _endpoints(connect: list[str]) -> dict:
         if not sep or kind not in KINDS or not endpoint:
             raise CaseError(f"--connect {item!r}: expected solid=ENDPOINT or fluid=ENDPOINT "
                             "(e.g. solid=tcp://host:5555)")
+        problem = endpoint_problem(endpoint)
+        if problem:
+            raise CaseError(f"--connect {kind}: {problem}")
         endpoints[kind] = endpoint
     return endpoints
 
@@ -282,7 +287,11 @@ def _finished(case, out: Path, summary: dict) -> int:
 
 def cmd_resume(args) -> int:
     from .resume import resume_run
-    with RunLock.acquire(Path(args.dir), resume=True):
+    out = Path(args.dir)
+    if not out.is_dir():
+        raise CaseError(f"resume {out}: {'is a file, not' if out.exists() else 'does not exist; it is not'} a run "
+                        f"directory")
+    with RunLock.acquire(out, resume=True):
         case, out, summary = resume_run(Path(args.dir), quiet=args.quiet, transport=args.transport,
                                         endpoints=_endpoints(args.connect), solid=args.solid,
                                         restart_failed=_restarts(args), curve=args.curve)
@@ -294,7 +303,11 @@ def cmd_keys(args) -> int:
     out = usable_out_dir(Path(args.dir), "keys generate")
     if any(out.glob("*.key*")):
         raise CaseError(f"keys generate {out}: holds keys already; choose an empty directory")
-    for path in security.generate(out):
+    try:
+        written = security.generate(out)
+    except OSError as e:
+        raise CaseError(f"keys generate {out}: cannot write the keys there ({e.strerror or e})") from None
+    for path in written:
         print(f"  {path}")
     print(f"serve with --curve-secret {out / 'server.key_secret'} --allow {out / 'client.key'}; "
           f"run with --curve {out}")
@@ -368,7 +381,7 @@ def main(argv=None) -> int:
         args.overrides = [f"case.fidelity={args.fidelity}"] + args.overrides
     from sphfsi.core.output.signals import Terminated
 
-    from .runner import ParticipantLost, RunFailed
+    from .runner import OutputFailed, ParticipantLost, RunFailed
     if args.command in ("run", "resume"):
         import signal
         signal.signal(signal.SIGTERM, _terminate_as_interrupt)
@@ -387,6 +400,9 @@ def main(argv=None) -> int:
     except ParticipantLost as e:
         print(f"error: run stopped, a participant was lost: {e}", file=sys.stderr)
         return EXIT_PARTICIPANT_LOST
+    except OutputFailed as e:
+        print(f"error: run stopped, its output could not be written: {e}", file=sys.stderr)
+        return EXIT_OUTPUT_FAILED
     except RunFailed as e:
         print(f"error: run stopped: {e}", file=sys.stderr)
         return EXIT_RUN_FAILED

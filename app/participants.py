@@ -108,12 +108,34 @@ def _client_options(directory: str | None, source: str):
     return security.client_options(keys, security.new_session()), keys is not None
 
 
+def _refused(endpoint: str) -> str | None:
+    """For a tcp endpoint: why nothing can be reached there (connection refused, no such host), found by one
+    plain connection before ZeroMQ's, which would retry in silence until its timeout; None otherwise."""
+    import socket
+    scheme, _, rest = endpoint.partition("://")
+    if scheme != "tcp":
+        return None
+    host, _, port = rest.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
+            return None
+    except ConnectionRefusedError:
+        return "connection refused: no service listens there"
+    except socket.gaierror as e:
+        return f"unknown host {host!r} ({e.strerror or e})"
+    except OSError:
+        return None   # a timeout or a route problem: ZeroMQ's own wait reports it
+
+
 @contextmanager
 def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict, secure):
     """A service someone else started at `endpoint`; told to shut down after the run. `secure`: (the client
     socket options, whether they hold CURVE keys)."""
     from sphfsi.coupler.remote import RemoteError, RemoteParticipant
     options, curve = secure
+    refused = _refused(endpoint)
+    if refused:
+        raise CaseError(f"{source}: {kind} service at {endpoint}: {refused}")
     try:
         remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, secure=options, **liveness)
     except RemoteError as e:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from sphfsi.core.case import CaseError, validate_case
 from sphfsi.core.output import read_run_info
+from sphfsi.core.output.rewind import RewindError, unreachable
 
 from .checkpoints import for_resume
 from .participants import SOLIDS, TRANSPORTS
@@ -37,12 +38,20 @@ def resume_run(out: Path, quiet: bool = False, transport: str | None = None, end
     if content is None:
         why = "; ".join(f"{p.name}: {reason}" for p, reason in skipped) or "none was written"
         raise CaseError(f"{out}: no usable checkpoint to resume from ({why})")
+    missing = unreachable(out, content["output"])
+    if missing:
+        raise CaseError(f"{out}: cannot resume from checkpoint {path.name}: {missing} (changed or removed since the "
+                        f"run stopped); the run cannot go on from it: run the case again (--overwrite)")
     for p, reason in skipped:
         print(f"warning: checkpoint {p} is unusable ({reason}); resuming from the one before it, {path.name}",
               file=sys.stderr, flush=True)
     if not quiet:
         print(f"resuming '{case.case.name}' in {out} from checkpoint {path.name} at t = {content['time']:g} s",
               file=sys.stderr, flush=True)
-    summary = run_case(case, raw, source, out, quiet=quiet, transport=transport, endpoints=endpoints, solid=ran_with,
-                       resume=content, restart_failed=restart_failed, curve=curve)
+    try:
+        summary = run_case(case, raw, source, out, quiet=quiet, transport=transport, endpoints=endpoints,
+                           solid=ran_with, resume=content, restart_failed=restart_failed, curve=curve)
+    except RewindError as e:   # what unreachable() cannot see without changing the files (frames inside result.h5)
+        raise CaseError(f"{out}: cannot resume from checkpoint {path.name}: {e} (changed since the run stopped); "
+                        f"run the case again (--overwrite)") from None
     return case, out, summary

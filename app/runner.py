@@ -8,6 +8,7 @@ from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
 from sphfsi.core.energy import EnergyAccount, EnergyGrowth, split
 from sphfsi.core.output import RunWriter, StepLog
+from sphfsi.core.output.errors import OutputError
 from sphfsi.core.protocol.contract import ParticipantFailure
 from sphfsi.core.threads import thread_governor
 from sphfsi.coupler.call_costs import TimedParticipant
@@ -47,6 +48,10 @@ class RunFailed(RuntimeError):
 
 class ParticipantLost(RunFailed):
     """The run stopped because a participant's service or FMU failed or went away (not the physics)."""
+
+
+class OutputFailed(RunFailed):
+    """The run stopped because an output file could not be written (a full disk, a removed file, ...)."""
 
 
 def reached(participant) -> str:
@@ -188,6 +193,12 @@ def run_case(case: Case, raw: dict, source: str, out_dir, quiet: bool = False, t
         try:
             with participants_for(case, raw, source, out_dir, transport, solid, endpoints, curve) as participants:
                 return _run(case, raw, source, out_dir, quiet, participants, transport, solid, resume)
+        except OutputError as e:
+            if e.path.exists():
+                then = f"`sphfsi resume {out_dir}` goes on from the last checkpoint once the cause is gone"
+            else:   # the run's own file is gone: nothing can append to it
+                then = f"without {e.path.name} the run cannot be resumed: run the case again (--overwrite)"
+            raise OutputFailed(f"{e}; what was written before it is kept in {out_dir}; {then}") from None
         except (RemoteError, FmuError) as e:
             lost = ParticipantLost(f"service error: {e}" if isinstance(e, RemoteError) else str(e))
         if restarts >= restart_failed or endpoints:
@@ -342,9 +353,12 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 message += f": the partitioned coupling made it; {scheme.remedy()}"
             writer.close("failed", message)
             raise RunFailed(f"{message}; output up to the failure kept in {out_dir}") from None
-        except BaseException:   # interrupted, a participant lost: where the last checkpoint is
-            writer.update(steps=steps, wall_time=before["wall_time"] + progress.wall_time,
-                          checkpoints=checkpoints.summary())
+        except BaseException:   # interrupted, a participant lost, an output failed: where the last checkpoint is
+            try:
+                writer.update(steps=steps, wall_time=before["wall_time"] + progress.wall_time,
+                              checkpoints=checkpoints.summary())
+            except OutputError:   # run.json cannot be written either: the exception under way says more
+                pass
             raise
         finally:
             for log in logs.values():

@@ -13,7 +13,7 @@ from pathlib import Path
 import h5py
 
 from .journal import JournaledFile, recover
-from .layout import JOURNAL, RESULT_H5, RESULT_XDMF, XDMF_GROUP
+from .layout import JOURNAL, PROBES_CSV, RESULT_H5, RESULT_XDMF, XDMF_GROUP
 
 
 class RewindError(ValueError):
@@ -35,6 +35,26 @@ def cut(path: Path, size: int) -> None:
     if have is None or have < size:
         raise RewindError(f"{path.name} holds {have or 0} bytes, the checkpoint saw {size}")
     os.truncate(path, size)
+
+
+def unreachable(out_dir, position: dict) -> str | None:
+    """What of a run directory no longer reaches a checkpoint's output position (output files missing or
+    shorter than the checkpoint saw), read without changing anything; None if all of it does."""
+    out = Path(out_dir)
+    if not (out / RESULT_H5).is_file():
+        return f"{RESULT_H5} is missing"
+    sizes = {PROBES_CSV: int(position.get("probes_bytes", 0)),
+             **{f"steps_{kind}.csv": int(n) for kind, n in (position.get("steps") or {}).items()}}
+    for name, size in sizes.items():
+        have = (out / name).stat().st_size if (out / name).is_file() else None
+        if size and (have is None or have < size):
+            return f"{name} is missing" if have is None else f"{name} holds {have} bytes, the checkpoint saw {size}"
+    xdmf_path = out / RESULT_XDMF
+    frames = int(position.get("frames", 0))
+    listed = len(xdmf_frames(xdmf_path.read_text(encoding="utf-8"))) if xdmf_path.is_file() else 0
+    if listed < frames:
+        return f"{RESULT_XDMF} lists {listed} frames, the checkpoint saw {frames}"
+    return None
 
 
 def xdmf_frames(text: str) -> list[str]:

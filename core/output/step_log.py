@@ -2,6 +2,8 @@
 import os
 from pathlib import Path
 
+from .errors import writes
+
 
 class StepLog:
     """steps_<kind>.csv: one line per participant step (the fluid's PPE iterations and residual, dt, ...),
@@ -21,6 +23,7 @@ class StepLog:
         elif resume == 0:   # the log had no line yet
             path.unlink(missing_ok=True)
 
+    @writes(lambda self: self.path)
     def position(self) -> int:
         """Bytes written so far (0: no line yet)."""
         if self.file is None:
@@ -28,6 +31,7 @@ class StepLog:
         self.file.flush()
         return os.fstat(self.file.fileno()).st_size
 
+    @writes(lambda self: self.path)
     def write(self, records: list[dict]) -> None:
         for r in records:
             if self.file is None:
@@ -36,6 +40,7 @@ class StepLog:
                 self.file.write(",".join(self.columns) + "\n")
             self.file.write(",".join(_cell(r.get(c, "")) for c in self.columns) + "\n")
 
+    @writes(lambda self: self.path)
     def close(self):
         if self.file is not None:
             self.file.close()

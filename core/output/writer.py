@@ -8,6 +8,7 @@ holding the file open cannot make the simulation fail.
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import importlib.metadata
 import json
 import math
@@ -22,6 +23,7 @@ import h5py
 import numpy as np
 
 from . import xdmf
+from .errors import OutputError, cause_of, writes
 from .journal import JournaledFile
 from .layout import FORMAT_VERSION, JOURNAL, PROBES_CSV, RESULT_H5, RESULT_XDMF, RUN_JSON, STATUSES, XDMF_GROUP
 from .signals import uninterrupted
@@ -283,6 +285,7 @@ class RunWriter:
         self._probe_file = open(self.probes_path, "a", encoding="utf-8", newline="")
         self._write_xdmf()
 
+    @writes(lambda self: self.probes_path)
     def position(self) -> dict:
         """Where the files stand (frames written, bytes of probes.csv), to go on from with RunWriter(resume=...)."""
         self._check_open()
@@ -300,9 +303,12 @@ class RunWriter:
             status = "interrupted" if issubclass(exc_type, KeyboardInterrupt) else "failed"
             message = str(exc) or ("interrupted by SIGINT (Ctrl-C)" if exc_type is KeyboardInterrupt
                                    else exc_type.__name__)
-            if status == "failed":
+            if status == "failed" and not issubclass(exc_type, OutputError):
                 message = f"{exc_type.__name__}: {message}"
-            self.close(status, message)
+            try:
+                self.close(status, message)
+            except OutputError:   # run.json itself cannot be written: the exception that ended the run says more
+                pass
         return False
 
     # -- frames ------------------------------------------------------------
@@ -311,6 +317,7 @@ class RunWriter:
             raise RuntimeError(f"RunWriter for {self.out_dir} is closed")
 
     @uninterrupted
+    @writes(lambda self: self.h5_path)
     def write_frame(self, t: float, sets: dict[str, dict[str, np.ndarray]]) -> None:
         """Append one output frame; on return it is on disk and listed in result.xdmf."""
         self._check_open()
@@ -380,12 +387,14 @@ class RunWriter:
             xg.create_dataset("connectivity", data=np.arange(n, dtype=dtype))
             self._connectivity[n] = xg["connectivity"].name
 
+    @writes(lambda self: self.xdmf_path)
     def _write_xdmf(self) -> None:
         # frame fragments are cached, so rewriting the whole file after every frame stays a string join
         _atomic_write_text(self.xdmf_path, xdmf.document(self._frame_xml))
 
     # -- probes ------------------------------------------------------------
     @uninterrupted
+    @writes(lambda self: self.probes_path)
     def write_probes(self, t: float, values: Sequence[float]) -> None:
         """Append one row to probes.csv; floats are written with repr, which round-trips exactly."""
         self._check_open()
@@ -400,8 +409,19 @@ class RunWriter:
         self._probe_file.flush()
 
     # -- run.json ----------------------------------------------------------
+    @writes(lambda self: self.run_json_path)
     def _write_run_json(self) -> None:
-        _atomic_write_text(self.run_json_path, _dumps(self._info, indent=2) + "\n")
+        text = _dumps(self._info, indent=2) + "\n"
+        try:
+            _atomic_write_text(self.run_json_path, text)
+        except OSError as e:
+            if e.errno not in (errno.ENOSPC, errno.EDQUOT) or not self.run_json_path.exists():
+                raise
+            # a full disk has no room for the new copy beside the old one, but the old one's own blocks are
+            # freed by truncating it: rewritten in place, run.json still says how the run ended
+            with open(self.run_json_path, "r+", encoding="utf-8", newline="\n") as fh:
+                fh.truncate(0)
+                fh.write(text)
 
     def beat(self, every: float = 10.0) -> None:
         """Record in run.json that the run is alive (`heartbeat`), at most every `every` seconds."""
@@ -427,7 +447,10 @@ class RunWriter:
         self._closed = True
         try:
             if self._probe_file is not None:
-                self._probe_file.close()
+                try:
+                    self._probe_file.close()
+                except OSError as e:
+                    raise OutputError(self.probes_path, cause_of(e)) from None
         finally:
             self._info.update(
                 status=status, message=message, finished=_now(), n_frames=self.n_frames

@@ -39,8 +39,8 @@ from sphfsi.core.case import CaseError, validate_case
 
 from . import security, wire
 from .contract import OPERATIONS, BadValues, ParticipantFailure, offered_operations, points
-from .sockets import (DEFAULT_MAX_MESSAGE_BYTES, HEARTBEAT_MAX_MESSAGE_BYTES, heartbeat_bind_address,
-                      set_service_socket_options)
+from .sockets import (DEFAULT_MAX_MESSAGE_BYTES, HEARTBEAT_MAX_MESSAGE_BYTES, endpoint_problem,
+                      heartbeat_bind_address, set_service_socket_options)
 
 DEFAULT_IDLE_GRACE = 2.0       # [s] a service without any coupler connection waits this long for one to return
 # [s] how long a service waits without any word from its coupler (requests or heartbeats) before it exits, unless
@@ -643,6 +643,10 @@ def run_serve(kind: str, factory, args) -> int:
         keys = _keys(args)
     except (security.KeyError_, ValueError) as e:
         print(f"{kind} service: error: {e}", file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
+    problem = endpoint_problem(args.endpoint, bind=True)
+    if problem:
+        print(f"{kind} service: error: --endpoint {problem}", file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     if args.heartbeat_port is not None:
         try:

@@ -34,6 +34,24 @@ def set_service_socket_options(sock: zmq.Socket, identity: str, max_message_byte
     sock.setsockopt(zmq.METADATA, f"{SERVICE_PROPERTY}:{identity}".encode())
 
 
+def endpoint_problem(endpoint: str, bind: bool = False) -> str | None:
+    """Why `endpoint` is not an address a service can be reached at (bind: be served at), or None: tcp://HOST:PORT
+    with PORT 1 to 65535 (bind: HOST may be * for every interface), or ipc://PATH."""
+    scheme, sep, rest = endpoint.partition("://")
+    if not sep or scheme not in ("tcp", "ipc"):
+        return f"{endpoint!r} is not an endpoint: expected tcp://HOST:PORT or ipc://PATH"
+    if scheme == "ipc":
+        return None if rest.strip() else f"{endpoint!r}: ipc:// needs a path"
+    host, colon, port = rest.rpartition(":")
+    if not colon or not host or any(c.isspace() for c in rest):
+        return f"{endpoint!r}: expected tcp://HOST:PORT"
+    if host == "*" and not bind:
+        return f"{endpoint!r}: * is an address to serve at, not one to connect to: give the host"
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        return f"{endpoint!r}: port {port!r} is not 1 to 65535"
+    return None
+
+
 # [bytes] a heartbeat request is a few dozen bytes: a peer sending more to the heartbeat endpoint is disconnected
 HEARTBEAT_MAX_MESSAGE_BYTES = 4096
 
