@@ -7,7 +7,9 @@ Runs the coarse elastic gate (both participants as ZeroMQ services, the default 
 undisturbed, then once per fault: kill -9 of each service, SIGSTOP of each service, a service whose advance
 never ends (tests/support/faulty_service.py, connected with --connect, [services] advance_timeout = 5 s),
 kill -9 of the coupler (then `sphfsi resume`), SIGSTOP of the coupler for 15 s, SIGTERM of the coupler (then
-`sphfsi resume`), kill -9 of the solid service under --restart-failed 1. Each fault comes once the run has
+`sphfsi resume`), kill -9 of the solid service under --restart-failed 1, the output's disk full (a file size
+limit) and result.h5 removed mid-run (then `sphfsi resume`), a same-user process trying to take a service over.
+Each fault comes once the run has
 written PROBE_ROWS probe rows. "Detected" is the time from the fault to the coupler's exit (its diagnosis,
 the other services shut down, the output closed), or for a killed coupler to its services' exit; a resumed or
 restarted run is compared byte for byte with the undisturbed run's probes.csv.
@@ -193,6 +195,72 @@ def restart_solid(args, reference):
                          f"probes.csv {_same(out, reference)}"}
 
 
+def disk_full(args, reference):
+    """The output's file system fills mid-run, here as a file size limit on the run's processes (60 % of the
+    undisturbed run's result.h5): then `sphfsi resume` once the limit is gone."""
+    import resource
+    limit = int(0.6 * (reference / "result.h5").stat().st_size)
+
+    def limited():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    out = WORK / "disk_full"
+    started = time.monotonic()
+    failed = subprocess.run(_run_args(out, *args), capture_output=True, text=True, preexec_fn=limited)
+    row = {"detected_s": None, "exit": failed.returncode, "message": _last_line(failed.stderr), "kept": _kept(out),
+           "note": f"result.h5 limited to {limit / 1e6:.2f} MB, failed after {time.monotonic() - started:.0f} s"}
+    resumed = subprocess.run([sys.executable, "-m", "sphfsi", "resume", str(out), "--quiet"], capture_output=True,
+                             text=True)
+    row["recovered"] = f"sphfsi resume: exit {resumed.returncode}, probes.csv {_same(out, reference)}"
+    return row
+
+
+def result_removed(args, reference):
+    """result.h5 removed by another process mid-run; then `sphfsi resume`."""
+    out = WORK / "result_removed"
+    coupler = subprocess.Popen(_run_args(out, *args), stderr=subprocess.PIPE, text=True)
+    _wait_rows(out, coupler)
+    (out / "result.h5").unlink()
+    hit = time.monotonic()
+    _, err = coupler.communicate(timeout=600)
+    row = {"detected_s": time.monotonic() - hit, "exit": coupler.returncode, "message": _last_line(err),
+           "kept": _kept(out)}
+    resumed = subprocess.run([sys.executable, "-m", "sphfsi", "resume", str(out), "--quiet"], capture_output=True,
+                             text=True)
+    row["recovered"] = f"sphfsi resume: exit {resumed.returncode}: {_last_line(resumed.stderr)[:160]}"
+    return row
+
+
+def takeover(args, reference):
+    """A process of the same user looks for the services' secret in /proc/PID/environ and cmdline, then connects
+    with the protocol's user name and sends handshake and initialise (a softer gate) with what it found."""
+    import zmq
+    from sphfsi.core.protocol import security, wire
+    out = WORK / "takeover"
+    coupler = subprocess.Popen(_run_args(out, *args), stderr=subprocess.PIPE, text=True)
+    _wait_rows(out, coupler)
+    found, answered = [], 0
+    endpoints = {}
+    for kind, pid in _services(coupler.pid).items():
+        for name in ("environ", "cmdline"):
+            text = Path(f"/proc/{pid}/{name}").read_bytes().split(b"\0")
+            found += [t[:40] for t in text if b"PASSWORD" in t or b"SECRET" in t]
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        endpoints[kind] = cmd[cmd.index(b"--endpoint") + 1].decode()
+    for kind, endpoint in endpoints.items():
+        sock = zmq.Context.instance().socket(zmq.REQ)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.plain_username, sock.plain_password = security.PLAIN_USER, b"guessed-" + os.urandom(8).hex().encode()
+        sock.connect(endpoint)
+        sock.send(wire.encode_request(1, "handshake"))
+        answered += bool(sock.poll(2000))
+        sock.close()
+    _, err = coupler.communicate(timeout=900)
+    return {"detected_s": None, "exit": coupler.returncode, "message": _last_line(err) or "-", "kept": _kept(out),
+            "recovered": f"secrets found in /proc: {len(found)}; foreign handshakes answered: {answered} of "
+                         f"{len(endpoints)}; probes.csv {_same(out, reference)}"}
+
+
 FAULTS = {
     "kill -9 solid service": kill_service("solid", signal.SIGKILL),
     "kill -9 fluid service": kill_service("fluid", signal.SIGKILL),
@@ -203,6 +271,9 @@ FAULTS = {
     "SIGSTOP coupler 15 s": pause_coupler,
     "SIGTERM coupler": kill_coupler(signal.SIGTERM, resume=True),
     "kill -9 solid, --restart-failed 1": restart_solid,
+    "disk full mid-run": disk_full,
+    "result.h5 removed mid-run": result_removed,
+    "same-user takeover attempt": takeover,
 }
 
 
@@ -241,7 +312,9 @@ def main(argv=None) -> int:
         kept = r["kept"] + (f"; `sphfsi status`: {r['status']}" if r.get("status") else "")
         lines.append(f"| {r['fault']}{' (' + r['note'] + ')' if r.get('note') else ''} | {took} | {r['exit']} | "
                      f"{r['message'].replace('|', '/')} | {kept.replace('|', '/')} | {r.get('recovered', '-')} |")
-    record_result("reliability", {"end_time": a.end_time, "dx": a.dx, "rows": rows}, "\n".join(lines) + "\n")
+    # a partial run (--only) is recorded but leaves the table of the last full one in place
+    record_result("reliability", {"end_time": a.end_time, "dx": a.dx, "rows": rows, "only": a.only},
+                  None if a.only else "\n".join(lines) + "\n")
     shutil.rmtree(WORK, ignore_errors=True)
     return 0
 
