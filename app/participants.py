@@ -109,22 +109,28 @@ def _client_options(directory: str | None, source: str):
 
 
 def _refused(endpoint: str) -> str | None:
-    """For a tcp endpoint: why nothing can be reached there (connection refused, no such host), found by one
-    plain connection before ZeroMQ's, which would retry in silence until its timeout; None otherwise."""
+    """For a tcp endpoint: why nothing can be reached there (connection refused for CONNECT_TIMEOUT seconds, no
+    such host), found by plain connections before ZeroMQ's, which would retry in silence until its timeout and
+    then blame the handshake; a service still starting (not yet bound) is waited for. None otherwise."""
     import socket
+    import time
     scheme, _, rest = endpoint.partition("://")
     if scheme != "tcp":
         return None
     host, _, port = rest.rpartition(":")
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
-            return None
-    except ConnectionRefusedError:
-        return "connection refused: no service listens there"
-    except socket.gaierror as e:
-        return f"unknown host {host!r} ({e.strerror or e})"
-    except OSError:
-        return None   # a timeout or a route problem: ZeroMQ's own wait reports it
+    deadline = time.monotonic() + CONNECT_TIMEOUT
+    while True:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
+                return None
+        except ConnectionRefusedError:
+            if time.monotonic() >= deadline:
+                return f"connection refused for {CONNECT_TIMEOUT:g} s: no service listens there"
+            time.sleep(0.1)
+        except socket.gaierror as e:
+            return f"unknown host {host!r} ({e.strerror or e})"
+        except OSError:
+            return None   # a timeout or a route problem: ZeroMQ's own wait reports it
 
 
 @contextmanager
