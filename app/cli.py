@@ -43,6 +43,8 @@ EXIT_BROKEN_PIPE = 141   # 128 + SIGPIPE, as a program killed by it
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sphfsi", description="SPH fluid-structure co-simulation")
+    from sphfsi import __version__
+    ap.add_argument("--version", action="version", version=f"sphfsi {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a case")
     run.add_argument("case", help="case file (TOML)")

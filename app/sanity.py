@@ -46,29 +46,12 @@ MEMORY_SHARE = 0.8
 DISK_SHARE = 0.9
 
 MiB = 1 << 20
-# Peak RSS, measured with benchmarks/memory.py (records in benchmarks/results/memory.jsonl): short runs (2-5 steps;
-# the full dam break peaked at the same 316 MiB as its first 3 steps) of the dam break at 1418-838418 fluid-side
-# particles, the plate at 688-704512 solid particles and the gate at 11782 and 156730, numba's cache warm.
-#   in one process: 315-316 MiB up to 15000 particles, then fluid-side 369 MiB at 56018, 596 at 214418, 1529 at
-#   838418 (1503-1568 bytes a particle between them); solid 302 MiB at 11008, 358 at 44032, 609 at 176128, 1627 at
-#   704512 (1992-2020 bytes a particle); intercepts 274-293 MiB
-#   as services (--transport zmq): a service alone 250 MiB at 4418 particles, the dam break's fluid service 586 at
-#   214418 (1643 bytes a particle above that base), the plate's solid service 659 at 176128 (2435: its frames and
-#   messages add 100-430 bytes a particle); the coupler 71-86 MiB while the services run (170 MiB plotting, after
-#   they have exited)
-# A cold numba cache compiles in the process first: the plate at 688 particles then peaked at 374 MiB (-22 % for
-# this estimate); every other run is within -7.4 % .. +9.2 % of it, also three not used for the fit (the tank at
-# 82658 particles +0 %, the baffle's draft -9.5 %, 10 wall layers over ZeroMQ +6.5 %; docs/case-files.md).
+# The memory model: a base per process plus a cost per particle, fitted to the peak RSS of real runs
+# (benchmarks/memory.py, records in benchmarks/results/memory.jsonl); the fit, the runs behind it and how far the
+# estimate lies from each are in docs/case-files.md (case sanity, memory).
 BASE_PROCESS = 290 * MiB        # one process holding the coupler and the participants (--transport inprocess)
 BASE_SERVICE = 250 * MiB        # one participant service: python, numpy, numba's kernels, scipy, pyamg
 BASE_COUPLER = 100 * MiB        # the coupler while its participants run as services
-# Measured again on 2026-12-22 (label fit-2026-12-22), the fluid's per-particle cost having doubled with the
-# faster step of 2026-12-19/22 (the pairs' kernel gradients kept per neighbour list, the freed blocks kept by
-# glibc for the next step, core/allocation.py): the dam break in one process 270 MiB at 4418 fluid-side particles,
-# 416 at 56018, 902 at 214418, 2975 at 838418 (3217-3483 bytes a particle between them); as a service at 214418
-# 1013 MiB (the processes summed 1408 with the coupler); without glibc keeping the freed blocks 824 MiB at 214418
-# (so 78 MiB of it is that, the rest the step's own arrays). A cold numba cache at 214418: 1108 MiB here, 1215 in
-# a fresh clone's test run.
 FLUID_BYTES = 3350              # per fluid-side particle (fluid, wall, moving wall, structure) in one process
 SOLID_BYTES = 2000              # per solid particle in one process
 SERVICE_BYTES = {"fluid": 100, "solid": 430}   # more per particle of a participant that runs as a service

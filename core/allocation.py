@@ -3,10 +3,9 @@
 A fluid step allocates the same large arrays every step: neighbour lists, the pairs' kernel gradients, the PPE
 matrix, each tens of MB at 160 000 particles. glibc serves a block above its mmap threshold (at most 32 MB by its
 own adjustment) with a fresh mmap and unmaps it when freed, so every step touches those pages anew, and the
-kernel zeroes each one on its first touch. Measured at 160 000 particles on one thread: the pairs' gradients
-65 -> 24 ms, gradients with kernel values 74 -> 29 ms, the fluid's own neighbour search 109 -> 41 ms with the
-threshold raised to 1 GiB and the heap's top kept. At 3 200 particles the blocks are below the threshold
-already and nothing changes.
+kernel zeroes each one on its first touch: at 160 000 particles that was more than half of the pairs' gradient
+passes and of the neighbour search (docs/benchmarks.md, the fluid step). At a few thousand particles the blocks
+are below the threshold already and nothing changes.
 
 The price: memory freed by the solver stays with the process (its resident size stays at its peak, which the
 next step reaches again anyway). `keep_freed_memory()` is called by the fluid's scene builder, that is by the

@@ -29,9 +29,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 def _tbb_threading_layer() -> None:
     """numba's parallel loops on Intel TBB (work stealing) where the `tbb` wheel is installed and the user chose
-    no layer: beside another busy process, OpenMP's two threads took 2.0-2.2x the time of one thread, TBB's
-    1.07-1.34x (benchmarks/results/threads.md), idle 0.65 against OpenMP's 0.62, the same numbers to the last
-    bit. The wheel puts libtbb.so.12 in <prefix>/lib, where numba's TBB pool does not look: it is loaded here,
+    no layer: beside another busy process OpenMP's two threads took about twice the time of one thread, TBB's
+    work stealing did not (benchmarks/results/threads_spin.md), with the same numbers to the last bit. The wheel puts libtbb.so.12 in <prefix>/lib, where numba's TBB pool does not look: it is loaded here,
     globally, before numba, so that the pool finds it already there and numba's default order (TBB first, then
     OpenMP) takes it; in every process of a run, as each imports this package (a launched service inherits
     the environment, not the loaded library)."""
@@ -55,11 +54,23 @@ def _tbb_threading_layer() -> None:
 _tbb_threading_layer()
 
 
+def _version() -> str:
+    from importlib import metadata
+    try:
+        return metadata.version("sphfsi")
+    except metadata.PackageNotFoundError:   # run from a checkout that was never installed
+        return "0+unknown"
+
+
+__version__ = _version()
+
+
 # The Python API (sphfsi.app.api), loaded when first asked for: a service process imports this package too and
 # needs none of it.
 _API = {"load_case": "sphfsi.app.api", "run": "sphfsi.app.api", "open_run": "sphfsi.app.api",
         "LoadedCase": "sphfsi.app.api", "Run": "sphfsi.app.api", "CaseError": "sphfsi.core.case",
-        "RunFailed": "sphfsi.app.runner", "ParticipantLost": "sphfsi.app.runner"}
+        "RunFailed": "sphfsi.app.runner", "ParticipantLost": "sphfsi.app.runner",
+        "OutputFailed": "sphfsi.app.runner"}
 __all__ = sorted(_API)
 
 

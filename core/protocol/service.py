@@ -56,9 +56,8 @@ MAX_WAITING = 8                # requests queued per connection for the particip
 # How long libgomp's idle worker threads spin before sleeping, in a service process (libgomp's default is 300 000
 # spins, some milliseconds). Services take turns on the cores: a fluid service's workers still spinning when
 # the solid service starts its sub-cycles take a core from it, and the other way round. Short enough to sleep
-# between coupling calls, long enough to bridge a solver's back-to-back parallel loops. Measured on the
-# default gate over 0.08 s, one run each: 2 000 spins 147 s, 20 000 123 s, 100 000 139 s, the default 134 s.
-# It matters where the kernels run on OpenMP (a user's NUMBA_THREADING_LAYER=omp, or no tbb wheel): on TBB, which
+# between coupling calls, long enough to bridge a solver's back-to-back parallel loops (the counts tried on the
+# default gate: docs/benchmarks.md, services against in process). It matters where the kernels run on OpenMP (a user's NUMBA_THREADING_LAYER=omp, or no tbb wheel): on TBB, which
 # sphfsi/__init__.py selects where it can, libgomp is not used.
 SERVICE_SPINCOUNT = "20000"
 _ALL_OPERATIONS = ", ".join(dict.fromkeys(wire.CONTROL_OPERATIONS + tuple(OPERATIONS)))
