@@ -90,6 +90,8 @@ class ServiceHandle:
     The handle keeps a connection of its own open until stop(), so that the service never sees the coupler as
     gone between the launch handshake and the RemoteParticipant's connection."""
 
+    _credentials_fd = None   # the read end of the credentials pipe while the service starts
+
     def __init__(self, kind: str, endpoint: str | None = None, *, python: str | None = None,
                  env: dict | None = None, log=None, quiet: bool = True, context: zmq.Context | None = None,
                  max_message_bytes: int | None = None, coupler_timeout: float | None = None):

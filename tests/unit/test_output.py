@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from sphfsi.core import output
+from sphfsi.core.output.errors import OutputError
 from sphfsi.core.output import RunWriter, read_frames, read_probes, read_run_info
 from sphfsi.core.output import journal as journal_module
 from sphfsi.core.output.journal import JournaledFile
@@ -106,7 +107,7 @@ def test_failure_inside_a_frame_is_rolled_back(tmp_path, monkeypatch):
                 raise OSError("disk full (simulated)")
 
         monkeypatch.setattr(RunWriter, "_write_set", failing)
-        with pytest.raises(OSError, match="simulated"):
+        with pytest.raises(OutputError, match="result.h5: disk full .simulated."):   # names the file
             w.write_frame(1.0, make_sets(rng, 10, 10))
         monkeypatch.setattr(RunWriter, "_write_set", real)
         assert (tmp_path / "result.h5").stat().st_size == size_before
