@@ -19,6 +19,8 @@ class Measured:
     metric: str                  # its validation metric (a signed relative error)
     points: tuple                # (value of key, measured metric), in any order
     digest: str                  # of the shipped case's other settings (settings_digest)
+    label: str = ""              # the case and its metric in words, for the results table
+    wall: tuple = ()             # (value of key, wall time [s] of that run), where measured
 
 
 # measured with the solid's own weight on (solid.gravity, the default) and the layer across each clamp's face held;
@@ -26,21 +28,30 @@ class Measured:
 MEASURED = {
     "oscillating_plate": Measured("numerics.dx", "period_error",
                                   ((0.005, 0.0380), (0.0025, 0.0127), (0.00125, 0.0068), (0.000625, 0.0055)),
-                                  "48975eb5c664ced2"),
+                                  "48975eb5c664ced2", "oscillating plate (period against beam theory)",
+                                  ((0.0025, 19), (0.00125, 94), (0.000625, 500))),
     # the largest deviation of the floor pressure over 20 s
     "hydrostatic_tank": Measured("numerics.dx", "floor_pressure_error",
                                  ((0.05, 0.000215), (0.025, 0.000116), (0.02, 0.0000555), (0.0125, 0.0000643)),
-                                 "b10cf5401ac9a931"),
+                                 "b10cf5401ac9a931", "hydrostatic tank (floor pressure against rho g H, 20 s)",
+                                 ((0.05, 64), (0.02, 132), (0.0125, 451))),
     "dam_break": Measured("numerics.dx", "front_error",
                           ((0.0146, -0.0816), (0.0073, -0.0457), (0.00365, -0.0306), (0.001825, 0.0213)),
-                          "64e40c1fbf65548d"),
-    # implicit with the fluid's Robin interface and the second-order first guess, the gate's coupling
-    "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.1055), (0.00125, -0.0945)),
-                             "c47ba27ec11a3070"),
+                          "64e40c1fbf65548d", "dam break (surge front against inviscid MPS, to t* 8)",
+                          ((0.0073, 10), (0.00365, 52), (0.001825, 439))),
     # implicit with the fluid's Robin interface and the second-order first guess, the baffle's coupling; fluid CFL
     # 0.125, the case's
     "elastic_baffle": Measured("numerics.dx", "first_peak_error",
-                               ((0.0146, 0.2187), (0.0073, 0.0817), (0.00365, 0.0515)), "10c5a50d91c300fb"),
+                               ((0.0146, 0.2187), (0.0073, 0.0817), (0.00365, 0.0515)), "10c5a50d91c300fb",
+                               "elastic baffle (first peak against PFEM, to 0.7 s)", ((0.0073, 41), (0.00365, 195))),
+    # implicit with the fluid's Robin interface and the second-order first guess, the gate's coupling
+    "elastic_gate": Measured("numerics.dx", "peak_x_error", ((0.0025, -0.1055), (0.00125, -0.0945)),
+                             "c47ba27ec11a3070", "elastic gate (peak against the published ISPH-SPH, to 0.4 s)",
+                             ((0.0025, 60), (0.00125, 235))),
+    # the mean mid-span deflection over [0.25, 0.5] s, explicit Robin, fluid and plate at the same spacing
+    "water_column_on_plate": Measured("numerics.dx", "deflection_error", ((0.0125, 0.104),), "47fce9732277b287",
+                                      "water column on an elastic plate (mean deflection against beam theory)",
+                                      ((0.0125, 105),)),
 }
 
 # settings that do not change what the metric measures, or that the entry varies itself
@@ -64,6 +75,32 @@ def _value(raw: dict, key: str):
     for part in key.split("."):
         node = node[part]
     return node
+
+
+LEVELS = ("draft", "standard", "fine")
+
+
+def results_table(cases: dict) -> str:
+    """The README's table of current results, from MEASURED: per shipped case (name -> its raw case), the error
+    and the wall time measured at each fidelity level (standard: the case as written), '-' where the case has no
+    such level or nothing was measured there."""
+    lines = ["| case (metric) | draft | standard (as written) | fine |", "|---|---|---|---|"]
+    for name, m in MEASURED.items():
+        raw = cases[name]
+        cells = []
+        for level in LEVELS:
+            if level == "standard":
+                x = float(_value(raw, m.key))
+            elif m.key in (raw.get("fidelity") or {}).get(level, {}):
+                x = float(raw["fidelity"][level][m.key])
+            else:
+                cells.append("-")
+                continue
+            err = next((e for px, e in m.points if math.isclose(px, x, rel_tol=1e-9)), None)
+            wall = next((w for px, w in m.wall if math.isclose(px, x, rel_tol=1e-9)), None)
+            cells.append("-" if err is None else f"{100 * err:+.3g} %" + ("" if wall is None else f", {wall:g} s"))
+        lines.append(f"| {m.label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def expected_error(case_name: str, raw: dict) -> str | None:
