@@ -21,7 +21,7 @@ import os
 import sys
 from pathlib import Path
 
-from sphfsi.core import thread_count
+from sphfsi.core import exit_codes, thread_count
 from sphfsi.core.case import CaseError, load_case
 from sphfsi.core.case.load import FIDELITIES
 from sphfsi.core.output.lock import RunLock
@@ -31,15 +31,6 @@ from sphfsi.core.protocol.sockets import endpoint_problem
 
 from .api import usable_out_dir
 from .participants import SOLIDS, TRANSPORTS, in_process
-
-EXIT_BAD_INPUT = 2
-EXIT_RUN_FAILED = 3
-EXIT_PARTICIPANT_LOST = 4  # a service or the FMU failed or went away: the infrastructure, not the physics
-EXIT_OUTPUT_FAILED = 5     # an output file could not be written (disk full, removed, not writable, I/O error)
-EXIT_INTERRUPTED = 130
-EXIT_TERMINATED = 143      # 128 + SIGTERM
-EXIT_BROKEN_PIPE = 141   # 128 + SIGPIPE, as a program killed by it
-
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sphfsi", description="SPH fluid-structure co-simulation")
@@ -398,27 +389,27 @@ def main(argv=None) -> int:
                 "serve": cmd_serve, "fmu": cmd_fmu}[args.command](args)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return exit_codes.BAD_INPUT
     except ParticipantLost as e:
         print(f"error: run stopped, a participant was lost: {e}", file=sys.stderr)
-        return EXIT_PARTICIPANT_LOST
+        return exit_codes.PARTICIPANT_LOST
     except OutputFailed as e:
         print(f"error: run stopped, its output could not be written: {e}", file=sys.stderr)
-        return EXIT_OUTPUT_FAILED
+        return exit_codes.OUTPUT_FAILED
     except RunFailed as e:
         print(f"error: run stopped: {e}", file=sys.stderr)
-        return EXIT_RUN_FAILED
+        return exit_codes.RUN_FAILED
     except Terminated:
         print("terminated (SIGTERM); output written so far is kept", file=sys.stderr)
-        return EXIT_TERMINATED
+        return exit_codes.TERMINATED
     except KeyboardInterrupt:
         print("interrupted; output written so far is kept", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return exit_codes.INTERRUPTED
     except BrokenPipeError:
         # whoever read the output has gone (`sphfsi check CASE | head`): no traceback; stdout is dropped so that
         # the interpreter's final flush does not fail again
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_BROKEN_PIPE
+        return exit_codes.BROKEN_PIPE
 
 
 if __name__ == "__main__":

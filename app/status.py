@@ -7,13 +7,14 @@ import platform
 from datetime import datetime
 from pathlib import Path
 
+from sphfsi.core import exit_codes
 from sphfsi.core.case import CaseError
 from sphfsi.core.output.layout import RUN_JSON
 from sphfsi.core.output.lock import HEARTBEAT, lock_is_held, read_holder
 from sphfsi.core.protocol.service import process_alive
 
 STALE_AFTER = 10 * HEARTBEAT   # [s] a lock file not touched for this long belongs to no live run
-EXIT_STALE = 1                 # status's exit status for a run that says running but is not
+EXIT_STALE = exit_codes.STALE   # a run that says running but is not
 
 
 def _age(stamp: str | None) -> str:

@@ -34,7 +34,7 @@ import time
 import zmq
 from zmq.utils.monitor import recv_monitor_message
 
-from sphfsi.core import cpu_share, thread_count
+from sphfsi.core import cpu_share, exit_codes, thread_count
 from sphfsi.core.case import CaseError, validate_case
 
 from . import security, wire
@@ -50,7 +50,7 @@ DEFAULT_COUPLER_TIMEOUT = 120.0
 MAX_COUPLER_TIMEOUT = 7 * 24 * 3600.0
 _PAUSE_GAP = 2.0               # [s] a gap this long in the service's own loop means the service itself was stopped
 _STUCK_EXIT_WAIT = 2.0         # [s] for the participant to finish its operation once the coupler has gone
-EXIT_BIND_FAILED = 4           # exit status of a service that cannot bind its endpoint
+EXIT_BIND_FAILED = exit_codes.BIND_FAILED   # a service that cannot bind its endpoint
 _POLL_MS = 200
 MAX_WAITING = 8                # requests queued per connection for the participant
 # How long libgomp's idle worker threads spin before sleeping, in a service process (libgomp's default is 300 000
@@ -610,7 +610,7 @@ def add_serve_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--quiet", action="store_true", help="no log lines on stderr")
 
 
-EXIT_BAD_INPUT = 2   # a service's options or keys cannot be used
+EXIT_BAD_INPUT = exit_codes.BAD_INPUT   # a service's options or keys cannot be used
 
 
 def _keys(args):
