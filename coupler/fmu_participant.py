@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points, state_of
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 STATE_FORMAT = "sphfsi-solid-fmu-state-1"   # get_state(): the FMU's serialised state and this side's counters
@@ -258,11 +258,11 @@ class FmuParticipant:
     def set_state(self, state: dict) -> float:
         """Take a state from get_state() (fmi2DeSerializeFMUstate, fmi2SetFMUstate); one the FMU refuses (of
         another FMU, other parameters) is a ValueError with the FMU's message."""
-        if not (isinstance(state, dict) and state.get("format") == STATE_FORMAT
-                and isinstance(state.get("fmu_state"), bytes) and isinstance(state.get("t"), float)
+        state_of(state, STATE_FORMAT, "the solid FMU")
+        if not (isinstance(state.get("fmu_state"), bytes) and isinstance(state.get("t"), float)
                 and isinstance(state.get("steps"), int)):
-            what = state.get("format") if isinstance(state, dict) else type(state).__name__
-            raise ValueError(f"set_state: not a state of the solid FMU ({what!r}, expected {STATE_FORMAT!r})")
+            raise ValueError(f"set_state: a state of the solid FMU without its fmu_state, t and steps "
+                             f"({', '.join(sorted(state))})")
         if not self.can_serialize:
             raise FmuError(f"solid FMU {self.path.name}: canSerializeFMUstate is false, it cannot take a state")
         mark = len(self.log)

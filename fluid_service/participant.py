@@ -6,7 +6,7 @@ import numpy as np
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.case.schema import Case
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form, state_of
 from sphfsi.core.kernel import SUPPORT, w
 from sphfsi.core.neighbours import neighbour_lists
 from sphfsi.core.reductions import largest_norm
@@ -240,9 +240,7 @@ class FluidParticipant:
                 "kinematics_v": kinematics_v, "ppe": self.solver.ppe.reuse_state()}
 
     def set_state(self, state: dict) -> float:
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            what = state.get("format") if isinstance(state, dict) else type(state).__name__
-            raise ValueError(f"set_state: not a state of the fluid participant ({what!r}, expected {STATE_FORMAT!r})")
+        state_of(state, STATE_FORMAT, "the fluid participant")
         # the PPE's kept hierarchy varies in size with the matrix: checked by the pressure solver itself
         reference = {k: v for k, v in self.get_state().items() if k != "ppe"}
         ppe_state = state.get("ppe")

@@ -46,7 +46,7 @@ from pythonfmu.enums import Fmi2Status
 
 from sphfsi.core.case import CaseError, validate_case
 from sphfsi.core.case.schema import Case
-from sphfsi.core.protocol.contract import ParticipantFailure
+from sphfsi.core.protocol.contract import ParticipantFailure, state_of
 from sphfsi.solid_service.participant import SolidParticipant
 
 CASE_FILE = "case.json"
@@ -367,9 +367,7 @@ class SolidSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         try:
-            if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-                what = state.get("format") if isinstance(state, dict) else type(state).__name__
-                raise ValueError(f"not a state of this FMU ({what})")
+            state_of(state, STATE_FORMAT, "this FMU")
             params = {k: float(v) for k, v in state["parameters"].items()}
             if params != self._built_with:
                 raise ValueError(f"the state was taken with parameters {params}, this instance has "

@@ -1,7 +1,7 @@
 """The solid as a coupling participant: translates the coupler's calls into solver calls."""
 import numpy as np
 
-from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form
+from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, check_forward, points, same_form, state_of
 from sphfsi.core.case.schema import Case
 from sphfsi.core.interface import interface_indices
 from sphfsi.core.probes import MaterialProbes
@@ -103,9 +103,7 @@ class SolidParticipant:
         return {"format": STATE_FORMAT, "solver": self.snapshot()}
 
     def set_state(self, state: dict) -> float:
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            what = state.get("format") if isinstance(state, dict) else type(state).__name__
-            raise ValueError(f"set_state: not a state of the solid participant ({what!r}, expected {STATE_FORMAT!r})")
+        state_of(state, STATE_FORMAT, "the solid participant")
         same_form(self.get_state(), state, "solid state")
         self.restore_snapshot(state["solver"])
         return self.solver.t

@@ -80,6 +80,15 @@ def points(value, what: str, count: int | None = None) -> np.ndarray:
     return a
 
 
+def state_of(state, expected_format: str, who: str) -> dict:
+    """`state` if it is a state map of `expected_format` (its "format" entry: every participant's get_state()
+    says whose it is), else ValueError naming what it is and what was expected."""
+    if not isinstance(state, dict) or state.get("format") != expected_format:
+        what = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"not a state of {who} ({what!r}, expected {expected_format!r})")
+    return state
+
+
 def same_form(reference, value, what: str, resizable: tuple[str, ...] = (), free: tuple[str, ...] = (),
               _resized: bool = False) -> None:
     """Raise ValueError naming the first place where `value` (a state from set_state's argument) differs in form

@@ -438,7 +438,7 @@ def test_setting_bytes_that_are_no_state_of_this_fmu_is_an_error_and_fails_the_n
     with pytest.raises(FMICallException, match="discard"):  # the slave keeps the failure
         inst.step()
     inst.close()
-    assert "fmi2SetFMUstate: not a state of this FMU (unreadable serialized state" in capsys.readouterr().out
+    assert "fmi2SetFMUstate: not a state of this FMU ('unreadable serialized state" in capsys.readouterr().out
 
 
 def test_a_parameter_the_case_rejects_fails_the_end_of_initialisation(baffle, capsys):
