@@ -247,7 +247,9 @@ def _print_interface(case) -> None:
     if not chosen_by_scene(case.coupling):
         print(f"    interface {interface}, set by the case (added-mass ratio about {added_mass_ratio(case):.2g})")
     else:
-        print(f"    interface {interface}, chosen by the scene: {choose_interface(case).reason}")
+        choice = choose_interface(case)
+        print(f"    interface {interface}, chosen by the scene: {choice.reason}")
+        print(f"    scheme {choice.scheme}, chosen by the scene: {choice.scheme_reason}")
     mode = bending_mode(case)
     if mode is not None:
         print(f"    structure: {mode.describe()}")

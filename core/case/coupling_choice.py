@@ -37,10 +37,12 @@ _BETA_L = {1: 1.875104, 2: 4.730041}
 
 @dataclass(frozen=True)
 class CouplingChoice:
-    """What the scene decides: the interface, the estimate behind it, and why, in one line."""
+    """What the scene decides: the interface, the estimate behind it, and why, in one line; and the scheme."""
     interface: str
     added_mass_ratio: float
     reason: str
+    scheme: str = "explicit"
+    scheme_reason: str = ""
 
 
 def chosen_by_scene(coupling) -> bool:
@@ -63,12 +65,29 @@ def added_mass_ratio(case) -> float:
 
 
 def choose_interface(case) -> CouplingChoice:
+    """The coupling a scene gets when its case sets neither coupling.scheme nor coupling.interface:
+    - a structure heavy against the water it moves (added-mass ratio below ROBIN_FROM): the explicit scheme with
+      the Dirichlet interface, which holds there in one pass per window;
+    - a lighter one: the Robin interface, iterated to the coupling tolerance (the implicit scheme, the shipped gate's
+      and baffle's: 1.2-1.45 passes per window, where one explicit pass strayed by up to 11 mm from the converged
+      gate and 12 mm on the light gate, docs/method-notes.md), unless its first bending mode turns TURN_WARNING_FROM
+      or more per window (a stiff plate, where the iteration takes some 24 passes per window): there one explicit
+      pass, as the shipped water column on a plate, with the warning that a mode is measured to grow in it."""
     mu = added_mass_ratio(case)
-    if mu >= ROBIN_FROM:
-        return CouplingChoice("robin", mu, f"the structure moves about {mu:.2g} times its own mass in water "
-                                           f"(>= {ROBIN_FROM:g}): its inertia is taken into the fluid's pressure")
-    return CouplingChoice("dirichlet", mu, f"the structure is heavy against the water it moves (added-mass ratio "
-                                           f"about {mu:.2g} < {ROBIN_FROM:g}): the fluid is given its velocity")
+    if mu < ROBIN_FROM:
+        return CouplingChoice("dirichlet", mu, f"the structure is heavy against the water it moves (added-mass ratio "
+                                               f"about {mu:.2g} < {ROBIN_FROM:g}): the fluid is given its velocity",
+                              "explicit", "one pass per window holds for so heavy a structure")
+    reason = (f"the structure moves about {mu:.2g} times its own mass in water (>= {ROBIN_FROM:g}): its inertia is "
+              f"taken into the fluid's pressure")
+    mode = bending_mode(case)
+    if mode is not None and mode.turn >= TURN_WARNING_FROM:
+        return CouplingChoice("robin", mu, reason, "explicit",
+                              f"its first bending mode turns {mode.turn:.2g} rad per window (>= {TURN_WARNING_FROM:g}):"
+                              f" iterating it would take some 24 passes per window; one pass instead")
+    return CouplingChoice("robin", mu, reason, "implicit",
+                          "iterated to the coupling tolerance: one explicit pass strays from the converged answer on "
+                          "a light structure")
 
 
 def dirichlet_warning(case) -> str | None:
@@ -149,7 +168,8 @@ def window_warning(case) -> str | None:
     mode = bending_mode(case)
     if mode is None or mode.turn < TURN_WARNING_FROM:
         return None
-    return (f"coupling.scheme = \"explicit\" for a structure whose {mode.describe()}, at or above "
+    who = "chosen by the scene" if chosen_by_scene(case.coupling) else "set by the case"
+    return (f"the explicit scheme ({who}) for a structure whose {mode.describe()}, at or above "
             f"{TURN_WARNING_FROM:g}: one explicit pass per window was measured to let a mode of such a structure "
             f"grow from round-off (the water column on a plate at 0.17 to 1.7 rad, shorter windows sooner: the "
             f"water set moving, the run stopped by the energy guard); coupling.scheme = \"implicit\" converges "

@@ -505,7 +505,12 @@ class Case(Strict):
         case sets neither the scheme nor the interface."""
         c = self.coupling or Coupling()
         if self.coupled and chosen_by_scene(self.coupling):
-            c = c.model_copy(update={"interface": choose_interface(self).interface})
+            choice = choose_interface(self)
+            chosen = {"scheme": choice.scheme, "interface": choice.interface}
+            if choice.scheme == "implicit" and choice.interface == "robin" and "predictor" not in c.model_fields_set:
+                chosen["predictor"] = "acceleration"   # the second-order first guess of the shipped gate and baffle
+            # validated anew: the implicit Robin iteration's acceleration follows from the pair
+            c = Coupling.model_validate({**c.model_dump(exclude_unset=True), **chosen})
         return c
 
     @model_validator(mode="after")

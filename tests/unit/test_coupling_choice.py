@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from sphfsi.core.case.coupling_choice import (added_mass_ratio, bending_mode, choose_interface, dirichlet_warning,
+from sphfsi.core.case.coupling_choice import (coupling_warnings, added_mass_ratio, bending_mode, choose_interface, dirichlet_warning,
                                               window_warning)
 from sphfsi.core.case.load import load_case
 
@@ -92,3 +92,19 @@ def test_the_implicit_scheme_is_not_warned_and_shorter_windows_still_are():
 
 def test_a_scene_without_a_clamped_deforming_block_has_no_mode():
     assert bending_mode(load_case(CASES / "oscillating_plate.toml")[0]) is None   # no fluid
+
+
+@pytest.mark.parametrize("name", ["elastic_gate", "elastic_baffle"])
+def test_a_light_structure_without_coupling_gets_the_converged_scheme_its_shipped_case_sets(name, tmp_path):
+    # one explicit pass strayed by up to 11 mm from the converged gate: the scene iterates the Robin interface
+    shipped = load_case(CASES / f"{name}.toml")[0].coupling_settings
+    chosen = _without_coupling(name, tmp_path).coupling_settings
+    assert (chosen.scheme, chosen.interface, chosen.predictor) == ("implicit", "robin", "acceleration")
+    assert chosen.model_dump() == shipped.model_dump()
+
+
+def test_a_stiff_plate_without_coupling_gets_one_pass_and_is_warned(tmp_path):
+    case = _without_coupling("water_column_on_plate", tmp_path)
+    choice = choose_interface(case)
+    assert (choice.scheme, choice.interface) == ("explicit", "robin") and "rad per window" in choice.scheme_reason
+    assert any("chosen by the scene" in w for w in coupling_warnings(case))
