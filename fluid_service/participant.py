@@ -144,7 +144,6 @@ class FluidParticipant:
         s, m = self.solver, self.solver.model
         return {"shifting": s.shifting.name if s.shifting else "none",
                 "turbulence": type(s.turbulence).__name__ if s.turbulence else "none",
-                "damping": f"{s.damping.rate:g} 1/s" if s.damping else "none",
                 "kernel_correction": m.kernel_correction, "pressure_solver": s.ppe.method,
                 "pressure_gradient": m.pressure_gradient, "surface_pressure": m.surface_pressure,
                 "walls": "no slip" if m.wall_no_slip else "free slip",

@@ -1,5 +1,5 @@
 """Assemble a fluid from the [fluid] section of a case: fluid blocks, fixed walls, moving walls, the model, and
-only the optional parts the scene declares (shifting variant, turbulence, damping). Problems are CaseError naming the key."""
+only the optional parts the scene declares (shifting variant, turbulence). Problems are CaseError naming the key."""
 import math
 
 import numpy as np
@@ -15,7 +15,6 @@ from .boundary import BoundarySet, block_normals, box_normals
 from .ppe import PressureSolver
 from .shifting import FreeSurfaceShifting, PerTime, PerTravel, StandardShifting
 from .solver import FluidModel, FluidSolver
-from .damping import VelocityDamping
 from .turbulence import SPSTurbulence
 
 
@@ -217,9 +216,8 @@ def build_solver(case: Case, source: str) -> FluidSolver:
     ps = case.fluid.pressure_solver
     speed = speed_scale(case, x, walls)
     shifting, turbulence = build_parts(case, speed)
-    damping = VelocityDamping(case.fluid.damping) if case.fluid.damping > 0.0 else None
     solver = FluidSolver(x, np.zeros_like(x), np.full(len(x), dx * dx), walls, build_model(case, speed),
                          PressureSolver(ps.method, rtol=ps.rtol, max_iterations=ps.max_iterations,
                                         amg_reuse=ps.amg_reuse),
-                         shifting=shifting, turbulence=turbulence, damping=damping)
+                         shifting=shifting, turbulence=turbulence)
     return solver

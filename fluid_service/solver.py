@@ -107,10 +107,10 @@ def _each(sources, *fields):
 class FluidSolver:
     # attributes that are the solver's configuration or its log, not its state: save_state() copies every other
     # one, so that a state variable added later takes part in implicit coupling without being listed anywhere
-    NOT_STATE = ("model", "ppe", "shifting", "turbulence", "damping", "boundaries", "history")
+    NOT_STATE = ("model", "ppe", "shifting", "turbulence", "boundaries", "history")
 
     def __init__(self, x, v, vol, boundaries, model: FluidModel, pressure_solver: PressureSolver,
-                 shifting=None, turbulence=None, damping=None):
+                 shifting=None, turbulence=None):
         self.x = np.ascontiguousarray(x, dtype=np.float64)
         self.v = np.ascontiguousarray(v, dtype=np.float64)
         self.vol = np.ascontiguousarray(vol, dtype=np.float64)
@@ -121,7 +121,6 @@ class FluidSolver:
         self.ppe = pressure_solver
         self.shifting = shifting
         self.turbulence = turbulence
-        self.damping = damping       # None, or fluid_service/damping.VelocityDamping
         self.t = 0.0
         self.steps = 0
         self.last = {}
@@ -297,8 +296,7 @@ class FluidSolver:
             for x_b, vol_b, offsets, nbrs, grad, u_b, rho_b, nu_b in _each(S, seen_velocity, rho_s, nu_s):
                 op.viscous_morris(xs, self.v, rho_f, nu, x_b, u_b, rho_b, nu_b, vol_b, offsets, nbrs, grad, h, acc)
         acc += np.asarray(m.gravity, dtype=np.float64)
-        carried = self.v if self.damping is None else self.damping.factor(dt) * self.v
-        u_star = carried + dt * acc
+        u_star = self.v + dt * acc
 
         # PPE (Eq. 17, 20-21): fluid rows from the Laplacian, boundary rows from the Neumann condition
         div_u = np.zeros(nf)

@@ -262,8 +262,6 @@ class Fluid(Strict):
     surface_pressure: Literal["zero", "half_spacing"] = "half_spacing"
     wall_slip: Literal["no_slip", "free_slip"] = "no_slip"
     turbulence: Turbulence | None = None
-    # velocity damping a = -damping v [1/s] (fluid_service/damping.py), for a scene that is to relax to rest; 0: none
-    damping: Annotated[float, Field(ge=0.0, le=1000.0)] = 0.0
     time_step: FluidTimeStep = FluidTimeStep()
     pressure_solver: PressureSolverSettings = PressureSolverSettings()
     domain: Domain | None = None  # default: the walls' and blocks' bounding box grown by 10 % per side
