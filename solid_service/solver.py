@@ -77,11 +77,9 @@ def reference_gradient_weights(X, vol, offsets, nbrs, h, correction):
     return second_order_gradient_weights(X, vol, offsets, nbrs, wab, h, G1)
 
 
-# A solid sub-cycles hundreds of steps per coupling window, each four short parallel loops. Measured on 2 cores,
-# 1 / 2 threads: elastic gate solid over 0.01 s, 410 particles 1.73 / 1.62 s (x1.07; again 0.51 / 0.52 s),
-# 1640 particles 3.81 / 2.42 s (x1.57), 6560 particles 30.2 / 17.8 s (x1.70); oscillating plate, 688 particles,
-# 144-177 / 98-110 us per step (x1.5). Below this many particles per thread the second thread is not worth its
-# cost (and, as a service, its spinning competes with the fluid service for the cores).
+# A solid sub-cycles hundreds of steps per coupling window, each four short parallel loops: below this many
+# particles per thread the second thread is not worth its cost (and, as a service, its spinning competes with the
+# fluid service for the cores). The two-thread speed-ups by particle count: docs/benchmarks.md.
 PARTICLES_PER_THREAD = 300
 
 
