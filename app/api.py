@@ -106,7 +106,8 @@ def usable_out_dir(out: Path, what: str) -> Path:
         with tempfile.TemporaryFile(dir=parent):
             pass
     except OSError as e:
-        raise CaseError(f"{what} {out}: {parent} is not writable: no file can be made there ({e.strerror or e})") from None
+        raise CaseError(f"{what} {out}: {parent} is not writable: no file can be made there "
+                        f"({e.strerror or e})") from None
     return out
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from sphfsi.core.output import checkpoint as files
 from sphfsi.core.output.errors import writes
+from sphfsi.core.output.rewind import unreachable
 from sphfsi.core.output.signals import uninterrupted
 
 FORMAT = "sphfsi-run-checkpoint-1"
@@ -116,13 +117,6 @@ def for_resume(out_dir, raw: dict, vias: dict) -> tuple[dict | None, Path | None
             if ps[kind].get("via") != via:
                 return (f"its {kind} is {'the FMU' if ps[kind].get('via') == 'fmu' else 'the participant'}, this "
                         f"run's {'the FMU' if via == 'fmu' else 'the participant'} (choose --solid as the run had)")
-        output = content.get("output", {})
-        sizes = {"probes.csv": output.get("probes_bytes", 0),
-                 **{f"steps_{k}.csv": b for k, b in output.get("steps", {}).items()}}
-        for name, size in sizes.items():
-            have = (out / name).stat().st_size if (out / name).is_file() else 0
-            if have < size:
-                return f"{name} holds {have} bytes, fewer than the {size} it saw"
-        return None
+        return unreachable(out, content.get("output", {}))   # files removed or cut short since it was written
 
     return files.latest(out, usable)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from sphfsi.core.case import CaseError, validate_case
 from sphfsi.core.output import read_run_info
-from sphfsi.core.output.rewind import RewindError, unreachable
+from sphfsi.core.output.rewind import RewindError
 
 from .checkpoints import for_resume
 from .participants import SOLIDS, TRANSPORTS
@@ -38,10 +38,6 @@ def resume_run(out: Path, quiet: bool = False, transport: str | None = None, end
     if content is None:
         why = "; ".join(f"{p.name}: {reason}" for p, reason in skipped) or "none was written"
         raise CaseError(f"{out}: no usable checkpoint to resume from ({why})")
-    missing = unreachable(out, content["output"])
-    if missing:
-        raise CaseError(f"{out}: cannot resume from checkpoint {path.name}: {missing} (changed or removed since the "
-                        f"run stopped); the run cannot go on from it: run the case again (--overwrite)")
     for p, reason in skipped:
         print(f"warning: checkpoint {p} is unusable ({reason}); resuming from the one before it, {path.name}",
               file=sys.stderr, flush=True)

@@ -82,9 +82,13 @@ def ephemeral() -> tuple[ServerKeys, ClientKeys]:
             ClientKeys(client_public, client_secret, server_public))
 
 
-def new_session() -> str:
-    """A fresh coupler session id (128 random bits): what binds a service to the coupler that first spoke to it."""
+def random_id() -> str:
+    """128 random bits as text: a coupler's session id (what binds a service to the coupler that first spoke to
+    it), a service's own id on its replies."""
     return secrets.token_hex(16)
+
+
+new_session = random_id   # a coupler's session id
 
 
 def to_text(keys: ServerKeys | Password) -> str:

@@ -57,8 +57,9 @@ MAX_WAITING = 8                # requests queued per connection for the particip
 # spins, some milliseconds). Services take turns on the cores: a fluid service's workers still spinning when
 # the solid service starts its sub-cycles take a core from it, and the other way round. Short enough to sleep
 # between coupling calls, long enough to bridge a solver's back-to-back parallel loops (the counts tried on the
-# default gate: docs/benchmarks.md, services against in process). It matters where the kernels run on OpenMP (a user's NUMBA_THREADING_LAYER=omp, or no tbb wheel): on TBB, which
-# sphfsi/__init__.py selects where it can, libgomp is not used.
+# default gate: docs/benchmarks.md, services against in process). It matters where the kernels run on OpenMP (a
+# user's NUMBA_THREADING_LAYER=omp, or no tbb wheel): on TBB, which sphfsi/__init__.py selects where it can,
+# libgomp is not used.
 SERVICE_SPINCOUNT = "20000"
 _ALL_OPERATIONS = ", ".join(dict.fromkeys(wire.CONTROL_OPERATIONS + tuple(OPERATIONS)))
 
@@ -118,25 +119,22 @@ def _one_request(frames: list[bytes]):
 _UNBOUND = object()   # Service.session before the first handshake
 
 
-def _admitted(service: "Service", frames: list, log) -> bool:
-    """Whether a message (zmq.Frames, copy=False) is the session's to answer: any authenticated message before
-    the first handshake, afterwards only those of connections carrying the session id that handshake's
-    connection carried (security.SESSION_PROPERTY; a client that sets none binds the service to clients that
-    set none). Others are dropped, the first one logged."""
-    if service.session is _UNBOUND:
-        return True
-    if security.frame_property(frames[-1], security.SESSION_PROPERTY) == service.session:
+def _session_of(frames: list) -> str | None:
+    """The coupler session id a message's connection carries (security.SESSION_PROPERTY), None if it sets none."""
+    return security.frame_property(frames[-1], security.SESSION_PROPERTY)
+
+
+def _admitted(service: "Service", session: str | None, log) -> bool:
+    """Whether a message from a connection carrying `session` is the service's to answer: any authenticated
+    message before the first handshake, afterwards only those with the session id that handshake's connection
+    carried (a client that sets none binds the service to clients that set none). Others are dropped, the first
+    one logged."""
+    if service.session is _UNBOUND or session == service.session:
         return True
     service.ignored += 1
     if service.ignored == 1:
         log("a message from outside this service's coupler session was ignored (and any that follow)")
     return False
-
-
-def _bind_session(service: "Service", frames: list, req) -> None:
-    """The first handshake binds the service to the session id its connection carries."""
-    if service.session is _UNBOUND and req is not None and req.op == "handshake":
-        service.session = security.frame_property(frames[-1], security.SESSION_PROPERTY)
 
 
 class _BatchItemFailed(Exception):
@@ -163,7 +161,7 @@ class Service:
         # handshake), _UNBOUND until then; messages of any other connection get nothing from then on
         self.session = _UNBOUND
         self.ignored = 0                 # messages from outside the session, dropped
-        self.identity = security.new_session()   # this process's id on its replies (security.SERVICE_PROPERTY)
+        self.identity = security.random_id()   # this process's id on its replies (security.SERVICE_PROPERTY)
         # what the service is doing, read by the heartbeat answers of the watch thread (assigned whole)
         self.working = False
         self.current_op = None
@@ -439,7 +437,7 @@ class _Watch(threading.Thread):
             tick = now
             while ready and sock.poll(0, zmq.POLLIN):
                 frames = sock.recv_multipart(copy=False)
-                if not _admitted(self.service, frames, self.log):
+                if not _admitted(self.service, _session_of(frames), self.log):
                     continue
                 envelope, body = _envelope([f.bytes for f in frames])
                 self.heard = now
@@ -545,12 +543,14 @@ def serve(kind: str, endpoint: str, factory, *, parent_pid: int | None = None,
                 frames = sock.recv_multipart(copy=False)
             except zmq.Again:
                 continue
-            if not _admitted(service, frames, log):
+            session = _session_of(frames)
+            if not _admitted(service, session, log):
                 continue
             envelope, body = _envelope([f.bytes for f in frames])
             watch.word()
             req, reply = _one_request(body)   # read once: a heartbeat here is the watch thread's to answer
-            _bind_session(service, frames, req)
+            if service.session is _UNBOUND and req is not None and req.op == "handshake":
+                service.session = session    # the first handshake binds the service to its coupler's session
             if reply is None:
                 reply = watch.heartbeat(req) if req.op == "heartbeat" else service.answer(req)
             sock.send_multipart(envelope + [reply])
