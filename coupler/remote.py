@@ -29,8 +29,8 @@ endpoint), in particular: the service does not answer within the timeout (code "
 lost while waiting (service died or unreachable: "connection_lost"), the launched process has exited
 ("service_exited"), a protocol version or kind mismatch ("version_mismatch", "wrong_kind"), a reply from another
 process than the one the first reply came from ("intrusion": every reply carries its service's id as connection
-metadata, security.SERVICE_PROPERTY; a process that takes a dead service's address is not served the run). An operation the
-participant lacks or refuses is a RemoteUnsupported (a RemoteError and a NotImplementedError).
+metadata, security.SERVICE_PROPERTY; a process that takes a dead service's address is not served the run). An
+operation the participant lacks or refuses is a RemoteUnsupported (a RemoteError and a NotImplementedError).
 
 Timeouts: `timeout` [s] bounds every request except initialise and advance; initialise waits `long_timeout`
 (None: no limit), advance `advance_timeout` (None: ADVANCE_TIMEOUT_FACTOR times the slowest advance so far, at
