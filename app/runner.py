@@ -9,7 +9,7 @@ from sphfsi.core.case.schema import Case
 from sphfsi.core.energy import EnergyAccount, EnergyGrowth, split
 from sphfsi.core.output import RunWriter, StepLog
 from sphfsi.core.output.errors import OutputError
-from sphfsi.core.protocol.contract import ParticipantFailure
+from sphfsi.core.protocol.contract import ParticipantFailure, offers
 from sphfsi.core.threads import thread_governor
 from sphfsi.coupler.call_costs import TimedParticipant
 from sphfsi.coupler.coupling import make_scheme
@@ -277,7 +277,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 writer.write_probes(t, [row[i] for i in plain])
             energy(t, row)
 
-        kinds = ([p.kind for p in participants if hasattr(p, "step_records")] + (["coupling"] if case.coupled else [])
+        kinds = ([p.kind for p in participants if offers(p, "step_records")] + (["coupling"] if case.coupled else [])
                  + (["energy"] if account is not None else []))
         logged = {} if resume is None else resume["output"]["steps"]
         logs = {k: StepLog(out_dir / f"steps_{k}.csv", resume=logged.get(k, 0) if resume else None) for k in kinds}
@@ -338,7 +338,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
                 if t < end * (1.0 - 1e-12) and checkpoints.due(t):
                     checkpoint(t)
                 progress.update(t, steps, extra=lambda: "  ".join(p.status() for p in participants
-                                                                  if hasattr(p, "status")))
+                                                                  if offers(p, "status")))
                 writer.beat()
         except (ParticipantFailure, CouplingFailure, EnergyGrowth) as e:
             log_steps()

@@ -6,8 +6,8 @@
     p.advance(0.01); p.probe_values(); ...
     p.shutdown()                   # asks the service to exit (or p.close(): only drops the connection)
 
-RemoteParticipant offers the operations of the participant contract (sphfsi.core.protocol.contract); its methods
-are made from the contract's table and forwarded as requests (sphfsi.core.protocol.wire, docs/protocol.md). With
+RemoteParticipant offers the operations of the participant contract (sphfsi.core.protocol.contract), one method
+each, forwarded as requests (sphfsi.core.protocol.wire, docs/protocol.md). With
 a service that takes batches (all of this project's) it saves round trips without changing what the participant
 is asked, or in which order: the calls that answer nothing (set_interface_loads, set_interface_kinematics, save,
 restore) are held back and sent in one `batch` with the next request, and an `advance` brings back in the same
@@ -20,8 +20,8 @@ the step log) comes with the advance that reaches it, once the loop has said so 
 in a held-back call (a setter's bad argument) is reported by the request it went with.
 
 The constructor does the handshake: it checks the protocol version and the service's kind and learns the
-service's capabilities; operations the participant behind the service lacks are hidden (hasattr(p, "status")
-is False for a participant without status(), as for the in-process object).
+service's capabilities: `offers(op)` (and contract.offers(p, op), which asks any participant) says whether the
+participant behind the service has an operation; calling one it lacks raises RemoteUnsupported.
 
 Errors: a participant failure in the service is raised here as ParticipantFailure(message, time) (the contract's);
 bad input as sphfsi.core.case.CaseError(message); everything else as RemoteError (code, message naming the
@@ -41,7 +41,6 @@ After a timeout the socket is closed with linger 0 and recreated, so the next re
 
 Not thread-safe: one RemoteParticipant per thread.
 """
-import functools
 import math
 import time
 
@@ -51,7 +50,7 @@ from zmq.utils.monitor import recv_monitor_message
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.protocol import security, wire
-from sphfsi.core.protocol.contract import OPERATIONS, ParticipantFailure, points
+from sphfsi.core.protocol.contract import OPERATIONS, Kinematics, ParticipantFailure, Points, State, points
 from sphfsi.core.protocol.service import DEFAULT_COUPLER_TIMEOUT
 from sphfsi.core.protocol.sockets import heartbeat_address, set_socket_options
 
@@ -275,27 +274,6 @@ def _fresh(value):
     return value
 
 
-def _forwarder(op):
-    """The method of RemoteParticipant for a contract operation: arguments checked as the contract says, the
-    call sent (or held back), the answer given the contract's form."""
-    names = [name for name, _ in op.args]
-
-    def call(self, *args):
-        if len(args) != len(names):
-            raise TypeError(f"{op.name}() takes {len(names)} argument(s) ({', '.join(names)}), got {len(args)}")
-        values = [float(a) if kind == "number" else a if kind == "state" else points(a, name)
-                  for a, (name, kind) in zip(args, op.args)]
-        answer = self._call(op.name, *values, timeout="long" if op.long_running else "default")
-        if op.answer == "kinematics":
-            return tuple(answer)
-        if op.answer == "number":
-            return float(answer)
-        return answer
-    call.__name__ = op.name
-    call.__doc__ = f"{op.name}({', '.join(names)}) on the served participant (contract.{op.side})."
-    return call
-
-
 class RemoteParticipant:
     """A participant served at `endpoint` (see the module docstring). `raw_case` (the raw case dict, second value
     of sphfsi.core.case.load_case) and `source` (the case file name, for messages) are sent by initialise()."""
@@ -336,8 +314,6 @@ class RemoteParticipant:
         self.service_info = info
         self.service_pid = info.get("pid")
         self.capabilities = tuple(op for op in info["capabilities"] if op in OPERATIONS)
-        # operations the served participant lacks are hidden, as they would be on the in-process object
-        self.__class__ = _served_class(tuple(op for op in OPERATIONS if op not in self.capabilities))
         # with a service that takes batches: calls that answer nothing wait for the next request, an advance
         # brings back the interface answers (module docstring)
         self.batching = "batch" in (info.get("service_operations") or ())
@@ -536,7 +512,75 @@ class RemoteParticipant:
         return [q for q in self._expected[1] if q not in self._fetched]
 
     # ------------------------------------------------------------------------------- participant operations
-    # (the others are made from the contract below the class)
+    # One method per operation of the contract (core/protocol/contract.py; tests/unit/test_remote_surface.py
+    # checks that each is here with the contract's arguments). One the served participant lacks raises
+    # RemoteUnsupported; contract.offers(p, op) tells beforehand.
+    def _forward(self, op: str, *args):
+        """`op` with `args` checked as the contract says, sent (or held back), its answer in the contract's form."""
+        spec = OPERATIONS[op]
+        if op not in self.capabilities:
+            raise RemoteUnsupported(wire.UNKNOWN_OPERATION, f"the {self.kind} participant at {self.endpoint} has no "
+                                                      f"operation '{op}'", self.endpoint)
+        values = [float(a) if kind == "number" else a if kind == "state" else points(a, name)
+                  for a, (name, kind) in zip(args, spec.args)]
+        answer = self._call(op, *values, timeout="long" if spec.long_running else "default")
+        if spec.answer == "kinematics":
+            return tuple(answer)
+        if spec.answer == "number":
+            return float(answer)
+        return answer
+
+    def interface_size(self) -> int:
+        return self._forward("interface_size")
+
+    def advance(self, t: float) -> dict:
+        return self._forward("advance", t)
+
+    def save(self) -> None:
+        return self._forward("save")
+
+    def restore(self) -> None:
+        return self._forward("restore")
+
+    def get_state(self) -> State:
+        return self._forward("get_state")
+
+    def set_state(self, state: State) -> float:
+        return self._forward("set_state", state)
+
+    def probe_columns(self) -> list[str]:
+        return self._forward("probe_columns")
+
+    def probe_values(self) -> list[float]:
+        return self._forward("probe_values")
+
+    def output_fields(self) -> dict:
+        return self._forward("output_fields")
+
+    def diagnostics(self) -> dict:
+        return self._forward("diagnostics")
+
+    def interface_kinematics(self) -> Kinematics:
+        return self._forward("interface_kinematics")
+
+    def set_interface_loads(self, forces: Points) -> None:
+        return self._forward("set_interface_loads", forces)
+
+    def set_interface_kinematics(self, positions: Points, velocities: Points) -> None:
+        return self._forward("set_interface_kinematics", positions, velocities)
+
+    def interface_loads(self) -> Points:
+        return self._forward("interface_loads")
+
+    def time_step(self) -> float:
+        return self._forward("time_step")
+
+    def status(self) -> str:
+        return self._forward("status")
+
+    def step_records(self) -> list[dict]:
+        return self._forward("step_records")
+
     def thread_use(self) -> dict | None:
         """What the service's kernels computed on so far (policy, seconds per thread count, changes: its
         handshake's `thread_use`), None from a service that does not say."""
@@ -575,33 +619,3 @@ class RemoteParticipant:
 
     def __repr__(self):
         return f"RemoteParticipant({self.endpoint!r}, {self.kind!r})"
-
-
-class _Missing:
-    """A contract operation the served participant lacks, on its RemoteParticipant: reading it raises
-    AttributeError, so that hasattr() says False as it would of the in-process participant."""
-
-    def __init__(self, name: str):
-        self.name = name
-
-    def __get__(self, obj, owner=None):
-        if obj is None:
-            return self
-        raise AttributeError(f"the {obj.kind} participant at {obj.endpoint} has no operation '{self.name}'")
-
-
-@functools.lru_cache(maxsize=None)
-def _served_class(missing: tuple) -> type:
-    """RemoteParticipant with the operations `missing` hidden: a participant's class once its handshake named
-    what it offers. (A __getattribute__ testing every attribute read cost 70 calls and about 0.1 ms per coupling
-    window; this costs nothing per read.)"""
-    if not missing:
-        return RemoteParticipant
-    return type("RemoteParticipant", (RemoteParticipant,), {"__module__": __name__,
-                                                            **{op: _Missing(op) for op in missing}})
-
-
-for _op in OPERATIONS.values():
-    if _op.name != "initialise":   # initialise carries the case: a control operation of the service too
-        setattr(RemoteParticipant, _op.name, _forwarder(_op))
-del _op

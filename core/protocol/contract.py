@@ -247,12 +247,21 @@ SIDES = {"Participant": Participant, "SolidSide": SolidSide, "FluidSide": FluidS
 OPERATIONS: dict[str, Operation] = {op.name: op for side in SIDES.values() for op in _operations(side)}
 
 
+def offers(participant, op: str) -> bool:
+    """Whether `participant` has operation `op`: a transport's client answers itself (its `offers(op)`: what the
+    participant behind it named), an in-process participant (object or class) by defining the method."""
+    asks = getattr(participant, "offers", None)
+    if callable(asks) and not isinstance(participant, type):
+        return bool(asks(op))
+    return callable(getattr(participant, op, None))
+
+
 def offered_operations(participant) -> list[str]:
-    """The operations a participant (object or class) defines, in the contract's order."""
-    return [op for op in OPERATIONS if callable(getattr(participant, op, None))]
+    """The operations a participant (object or class) has, in the contract's order."""
+    return [op for op in OPERATIONS if offers(participant, op)]
 
 
 def missing_operations(participant, side) -> list[str]:
     """The operations of `side` (a Protocol above, with those it extends) that a participant lacks."""
     return [op.name for op in OPERATIONS.values()
-            if SIDES[op.side] in side.__mro__ and not callable(getattr(participant, op.name, None))]
+            if SIDES[op.side] in side.__mro__ and not offers(participant, op.name)]

@@ -7,7 +7,7 @@ import pytest
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.protocol import wire
-from sphfsi.core.protocol.contract import ParticipantFailure
+from sphfsi.core.protocol.contract import ParticipantFailure, offers
 from sphfsi.core.protocol.service import serve
 from sphfsi.coupler.launcher import free_loopback_port
 from sphfsi.coupler.remote import RemoteError, RemoteParticipant, RemoteUnsupported
@@ -73,8 +73,10 @@ def test_capabilities_are_the_participants_in_the_contracts_order(fake):
                                         "interface_kinematics")   # the contract's order
 
 
-def test_operations_the_participant_lacks_are_missing_on_the_remote(fake):
-    assert not hasattr(fake.remote, "output_fields") and fake.remote.offers("advance")
+def test_operations_the_participant_lacks_are_refused_on_the_remote(fake):
+    assert not offers(fake.remote, "output_fields") and offers(fake.remote, "advance")
+    with pytest.raises(RemoteUnsupported, match="has no operation 'output_fields'"):
+        fake.remote.output_fields()
 
 
 def test_call_before_initialise_is_not_initialised(fake):

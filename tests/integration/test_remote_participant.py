@@ -8,6 +8,7 @@ import pytest
 
 from sphfsi.core.case import CaseError
 from sphfsi.core.protocol import wire
+from sphfsi.core.protocol.contract import offers
 from sphfsi.coupler.remote import Channel, RemoteError, RemoteParticipant
 from sphfsi.solid_service.participant import SolidParticipant
 from support.services import PLATE
@@ -39,7 +40,7 @@ def calls(solid_service, plate):
                            secure=solid_service.secure) as remote:
         got["kind"], got["service_pid"] = remote.kind, remote.service_pid
         got["initialise"] = local.initialise(), remote.initialise()
-        got["offers"] = {op: (hasattr(local, op), hasattr(remote, op))
+        got["offers"] = {op: (offers(local, op), offers(remote, op))
                          for op in ("status", "step_records", "interface_size", "set_interface_kinematics")}
         got["probe_columns"] = local.probe_columns(), remote.probe_columns()
         got["probes at 0"] = np.asarray(local.probe_values()), np.asarray(remote.probe_values())
