@@ -15,6 +15,7 @@ with it, against 0.01 with the difference form. It stays selectable (`pressure_g
 import copy
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -89,6 +90,33 @@ def blend_weights(p, hydrostatic: float) -> np.ndarray:
     return 0.5 * (1.0 - np.cos(np.pi * s))
 
 
+class Source(NamedTuple):
+    """One source set of the fluid's sums: its positions and volumes, the CSR pair lists of the fluid particles
+    into it (offsets, nbrs) and the pairs' kernel gradients."""
+    x: np.ndarray
+    vol: np.ndarray
+    offsets: np.ndarray
+    nbrs: np.ndarray
+    grad: np.ndarray
+
+
+@dataclass
+class Stencil:
+    """What the sums of one step are taken over (FluidSolver._stencil): the predicted positions xs (Eq. 15), the
+    search radius, the source sets (the fluid first, then each boundary), each boundary's lists of fluid
+    neighbours, the kernel-gradient correction L, the volumes div r sees (the wetted walls'), div r, the
+    free-surface weights alpha and each boundary's Shepard weights omega."""
+    xs: np.ndarray
+    radius: float
+    sources: list
+    bf: list
+    L: np.ndarray
+    wet: list
+    div_r: np.ndarray
+    alpha: np.ndarray
+    omega: list
+
+
 def _fluid_stencils(x, boundaries, radius):
     ff = neighbour_lists(x, radius)
     fb = [neighbour_lists(x, radius, b.x) for b in boundaries]
@@ -105,9 +133,11 @@ def _each(sources, *fields):
 
 
 class FluidSolver:
-    # attributes that are the solver's configuration or its log, not its state: save_state() copies every other
-    # one, so that a state variable added later takes part in implicit coupling without being listed anywhere
-    NOT_STATE = ("model", "ppe", "shifting", "turbulence", "boundaries", "history")
+    # What get_state() copies (the boundary sets' own state besides) and what it leaves: every attribute is in one
+    # of the two (tests/unit/test_fluid_state.py), so that one added later is a state variable or not by decision
+    STATE = ("x", "v", "vol", "p", "cls", "t", "steps", "last", "work", "removed_energy", "_acc_max", "_acc_prev",
+             "_leftover", "domain", "removed")
+    CONFIGURATION = ("model", "ppe", "shifting", "turbulence", "boundaries", "history")
 
     def __init__(self, x, v, vol, boundaries, model: FluidModel, pressure_solver: PressureSolver,
                  shifting=None, turbulence=None):
@@ -128,6 +158,8 @@ class FluidSolver:
         # the work each moving boundary set has done on the fluid since the start [J/m] (fluid_service/energy.py)
         self.work = {b.name: 0.0 for b in self.boundaries if b.moving}
         self.removed_energy = 0.0   # the kinetic and potential energy of particles removed from the domain
+        self.domain = None          # (lo, hi, leaving) once set_domain() is called: particles must stay inside
+        self.removed = 0            # particles removed from the domain (leaving = "remove")
         self._acc_max = math.hypot(*model.gravity)
         self._acc_prev = np.zeros_like(self.v)
         # the divergence the last projection left in its velocity (at its own positions), for the relaxed source
@@ -222,7 +254,7 @@ class FluidSolver:
         """Moving boundary particles (a structure, a paddle) far outside the domain box, by more than its own size:
         their motion has run away (a diverging coupling hands the fluid such positions), and the step could not
         even find neighbours."""
-        dom = getattr(self, "domain", None)
+        dom = self.domain
         if dom is None:
             return
         lo, hi, _ = dom
@@ -239,7 +271,7 @@ class FluidSolver:
                                        "has run away")
 
     def _check_domain(self):
-        dom = getattr(self, "domain", None)
+        dom = self.domain
         if dom is None or not len(self.x):
             return
         lo, hi, leaving = dom
@@ -258,96 +290,16 @@ class FluidSolver:
 
     # ------------------------------------------------------------------ the projection step
     def step(self, dt: float, dt_limit: str = "given") -> dict:
-        """One projection step of length dt; `dt_limit` says what set dt (time_step_limits' names, or "window"),
-        for the step log."""
-        m = self.model
-        h, rho = m.h, m.density
-        radius = SUPPORT * h
-        nf = len(self.x)
-        B = self.boundaries
-        xs = self.x + dt * self.v                                                  # Eq. 15
-        ff, fb, bf = _fluid_stencils(xs, B, radius)
-        # every sum over a fluid particle's neighbours runs over these sets, the fluid first, then each boundary
-        S = self._sources(xs, ff, fb)
-
-        L = self._correction(S)
-        wet = [self.vol] + [b.vol * self._wet(b, xs, back) if m.wet_surface_detection else b.vol
-                            for b, back in zip(B, bf)]
-        div_r = self._position_divergence(xs, S, wet)
-        alpha = ppe_weights(div_r)
-
-        # intermediate velocity, Eq. 16 (Morris viscosity with the eddy viscosity of Eq. 3 where a scene has it)
-        omega = [shepard_weights(b.x, xs, *lists, h) for b, lists in zip(B, bf)]
-        u_tilde = [shepard_average(om, self.v, *lists) for om, lists in zip(omega, bf)]
-        seen_velocity = [self.v] + [self._wall_velocity(b, ut) for b, ut in zip(B, u_tilde)]
-        nu = np.full(nf, m.viscosity)
-        if self.turbulence is not None:
-            grad_u = np.zeros((nf, 2, 2))
-            for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, seen_velocity):
-                op.velocity_gradient(xs, self.v, L, x_b, u_b, vol_b, offsets, nbrs, grad, grad_u)
-            nu_t = self.turbulence.eddy_viscosity(grad_u, h)
-            nu = nu + nu_t
-        acc = np.zeros_like(self.v)
-        if nu.max() > 0:
-            rho_f = np.full(nf, rho)
-            # the boundary particles carry the fluid's density and its molecular viscosity
-            rho_s = [rho_f] + [np.full(len(b), rho) for b in B]
-            nu_s = [nu] + [np.full(len(b), m.viscosity) for b in B]
-            for x_b, vol_b, offsets, nbrs, grad, u_b, rho_b, nu_b in _each(S, seen_velocity, rho_s, nu_s):
-                op.viscous_morris(xs, self.v, rho_f, nu, x_b, u_b, rho_b, nu_b, vol_b, offsets, nbrs, grad, h, acc)
-        acc += np.asarray(m.gravity, dtype=np.float64)
-        u_star = self.v + dt * acc
-
-        # PPE (Eq. 17, 20-21): fluid rows from the Laplacian, boundary rows from the Neumann condition
-        div_u = np.zeros(nf)
-        u_star_s = [u_star] + [shepard_average(om, u_star, *lists) for om, lists in zip(omega, bf)]
-        for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, u_star_s):
-            op.divergence(xs, u_star, L, x_b, u_b, vol_b, offsets, nbrs, grad, div_u)
-        source = div_u
-        keep = self._kept_leftover(dt)
-        if keep > 0.0:
-            source = div_u - keep * self._leftover
-        A, rhs, diag = self._assemble(xs, u_star, alpha, source, S, bf, omega, dt, L, keep)
-        if self.model.surface_pressure == "half_spacing":
-            rhs[:nf] += (1.0 - alpha) * diag * self._surface_pressure(S, wet)
-        A, rhs, anchored = self._anchor(A, rhs, div_r)
-        x0 = np.concatenate([self.p] + [b.p for b in B])
-        P, info = self.ppe.solve(A, rhs, x0, anchored=True)
-        p_f = P[:nf]
-        start = nf
-        for b in B:
-            b.p = P[start:start + len(b)]
-            start += len(b)
-
-        # projection (Eq. 18) and move (Eq. 19)
-        grad_p = self._pressure_gradient(S, p_f, L)
-        v_new = u_star - dt * grad_p / rho
-        if m.divergence_relaxation > 0.0:
-            self._leftover = np.zeros(nf)
-            if m.relaxed_leftover == "all":
-                v_new_s = [v_new] + [shepard_average(om, v_new, *lists) for om, lists in zip(omega, bf)]
-                for x_b, vol_b, offsets, nbrs, grad, u_b in _each(S, v_new_s):
-                    op.divergence(xs, v_new, L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
-            for b, lists, om in zip(B, bf, omega):
-                if not b.moving:
-                    # the flow away from the wall, and into it no more than the projection's own residue at rest
-                    # (WALL_RESIDUE of the speed scale): an impact's flow into a wall is stopped within the step
-                    cap = WALL_RESIDUE * m.speed_scale * np.sqrt(b.vol)
-                    b.leftover = np.minimum(normal_flux(b.x, b.u_end, b.normal, xs, v_new, om, *lists), cap)
-        x_new = self.x + 0.5 * dt * (self.v + v_new)
-        for b, lists in zip(B, bf):
-            b.force = pressure_forces(b.x, b.p, b.vol, xs, p_f, self.vol, *lists, h)
-            if b.moving:
-                self.work[b.name] += dt * energy.boundary_power(b.force, b.v)
-
-        # classes at the new positions, then the shift (section 3)
-        x_new, v_new, p_f, n_shifted = self._classify_and_shift(x_new, v_new, p_f, radius, dt)
-        for name, arr in (("velocity", v_new), ("position", x_new), ("pressure", p_f)):
-            if not all_finite(arr):
-                bad = int(np.nonzero(~np.isfinite(arr).reshape(nf, -1).all(axis=1))[0][0])
-                raise FluidInstability(f"non-finite {name} at fluid particle {bad} (position "
-                                       f"{self.x[bad, 0]:.6g}, {self.x[bad, 1]:.6g}) in step {self.steps + 1}, "
-                                       f"t = {self.t + dt:.6g} s")
+        """One projection step of length dt (METHOD Eq. 15-19, then the shift of section 3); `dt_limit` says what
+        set dt (time_step_limits' names, or "window"), for the step log."""
+        st = self._stencil(dt)                                       # Eq. 15: where the sums are taken
+        u_star, acc, nu_t = self._intermediate_velocity(st, dt)      # Eq. 16
+        p_f, info, rows = self._pressure(st, u_star, dt)             # Eq. 17, 20-21
+        v_new = self._project(st, u_star, p_f, dt)                   # Eq. 18
+        x_new = self.x + 0.5 * dt * (self.v + v_new)                 # Eq. 19
+        self._boundary_loads(st, p_f, dt)                            # Eq. 46-47
+        x_new, v_new, p_f, n_shifted = self._classify_and_shift(x_new, v_new, p_f, st.radius, dt)   # section 3
+        self._check_finite(dt, x_new, v_new, p_f)
         self._acc_prev = (v_new - self.v) / dt
         self.x, self.v, self.p = x_new, v_new, p_f
         self._acc_max = largest_norm(acc)
@@ -355,13 +307,126 @@ class FluidSolver:
         self.steps += 1
         self.last = {"dt": dt, "dt_limit": dt_limit, "ppe_iterations": info["iterations"],
                      "ppe_residual": info["residual"],
-                     "ppe_seconds": info["setup_seconds"] + info["solve_seconds"], "ppe_rows": A.shape[0],
-                     "surface_rows": int((alpha < 1).sum()), "anchored_groups": anchored,
+                     "ppe_seconds": info["setup_seconds"] + info["solve_seconds"], "ppe_rows": rows,
+                     "surface_rows": int((st.alpha < 1).sum()), "anchored_groups": info["anchored_groups"],
                      "shifted": n_shifted}
-        if self.turbulence is not None:
-            self.last["nu_t_max"] = float(nu_t.max()) if nf else 0.0
+        if nu_t is not None:
+            self.last["nu_t_max"] = float(nu_t.max()) if len(nu_t) else 0.0
         self.history.append({"step": self.steps, "t": self.t, **self.last})
         return self.last
+
+    # ------------------------------------------------------------------ the stages of the step
+    def _stencil(self, dt: float) -> "Stencil":
+        """The predicted positions (Eq. 15) and what every sum of the step over them needs: the pair lists, the
+        source sets (the fluid first, then each boundary: the order of every floating-point sum of the step), the
+        kernel-gradient correction, div r with the wetted walls, the free-surface weights and the boundaries'
+        Shepard weights."""
+        m = self.model
+        radius = SUPPORT * m.h
+        B = self.boundaries
+        xs = self.x + dt * self.v
+        ff, fb, bf = _fluid_stencils(xs, B, radius)
+        S = self._sources(xs, ff, fb)
+        L = self._correction(S)
+        wet = [self.vol] + [b.vol * self._wet(b, xs, back) if m.wet_surface_detection else b.vol
+                            for b, back in zip(B, bf)]
+        div_r = self._position_divergence(xs, S, wet)
+        alpha = ppe_weights(div_r)
+        omega = [shepard_weights(b.x, xs, *lists, m.h) for b, lists in zip(B, bf)]
+        return Stencil(xs, radius, S, bf, L, wet, div_r, alpha, omega)
+
+    def _intermediate_velocity(self, st: "Stencil", dt: float):
+        """u* = u + dt (viscous + gravity) (Eq. 16; Morris viscosity, with the eddy viscosity of Eq. 3 where the
+        scene has turbulence): (u*, the acceleration, the eddy viscosity or None)."""
+        m = self.model
+        nf = len(self.x)
+        rho = m.density
+        B = self.boundaries
+        u_tilde = [shepard_average(om, self.v, *lists) for om, lists in zip(st.omega, st.bf)]
+        seen_velocity = [self.v] + [self._wall_velocity(b, ut) for b, ut in zip(B, u_tilde)]
+        nu = np.full(nf, m.viscosity)
+        nu_t = None
+        if self.turbulence is not None:
+            grad_u = np.zeros((nf, 2, 2))
+            for x_b, vol_b, offsets, nbrs, grad, u_b in _each(st.sources, seen_velocity):
+                op.velocity_gradient(st.xs, self.v, st.L, x_b, u_b, vol_b, offsets, nbrs, grad, grad_u)
+            nu_t = self.turbulence.eddy_viscosity(grad_u, m.h)
+            nu = nu + nu_t
+        acc = np.zeros_like(self.v)
+        if nu.max() > 0:
+            rho_f = np.full(nf, rho)
+            # the boundary particles carry the fluid's density and its molecular viscosity
+            rho_s = [rho_f] + [np.full(len(b), rho) for b in B]
+            nu_s = [nu] + [np.full(len(b), m.viscosity) for b in B]
+            for x_b, vol_b, offsets, nbrs, grad, u_b, rho_b, nu_b in _each(st.sources, seen_velocity, rho_s, nu_s):
+                op.viscous_morris(st.xs, self.v, rho_f, nu, x_b, u_b, rho_b, nu_b, vol_b, offsets, nbrs, grad, m.h,
+                                  acc)
+        acc += np.asarray(m.gravity, dtype=np.float64)
+        return self.v + dt * acc, acc, nu_t
+
+    def _pressure(self, st: "Stencil", u_star, dt: float):
+        """The PPE (Eq. 17, 20-21: fluid rows from the Laplacian, boundary rows from the Neumann condition)
+        solved: (the fluid's pressure, the solver's info with the anchored groups, the rows); each boundary set
+        gets its own pressures."""
+        nf = len(self.x)
+        B = self.boundaries
+        div_u = np.zeros(nf)
+        u_star_s = [u_star] + [shepard_average(om, u_star, *lists) for om, lists in zip(st.omega, st.bf)]
+        for x_b, vol_b, offsets, nbrs, grad, u_b in _each(st.sources, u_star_s):
+            op.divergence(st.xs, u_star, st.L, x_b, u_b, vol_b, offsets, nbrs, grad, div_u)
+        source = div_u
+        keep = self._kept_leftover(dt)
+        if keep > 0.0:
+            source = div_u - keep * self._leftover
+        A, rhs, diag = self._assemble(st.xs, u_star, st.alpha, source, st.sources, st.bf, st.omega, dt, st.L, keep)
+        if self.model.surface_pressure == "half_spacing":
+            rhs[:nf] += (1.0 - st.alpha) * diag * self._surface_pressure(st.sources, st.wet)
+        A, rhs, anchored = self._anchor(A, rhs, st.div_r)
+        x0 = np.concatenate([self.p] + [b.p for b in B])
+        P, info = self.ppe.solve(A, rhs, x0, anchored=True)
+        start = nf
+        for b in B:
+            b.p = P[start:start + len(b)]
+            start += len(b)
+        return P[:nf], {**info, "anchored_groups": anchored}, A.shape[0]
+
+    def _project(self, st: "Stencil", u_star, p_f, dt: float):
+        """u = u* - dt grad P / rho (Eq. 18); with the divergence relaxation, what the projection left (in the
+        fluid's divergence and in each fixed wall's normal flux) is kept for the next step's source."""
+        m = self.model
+        nf = len(self.x)
+        grad_p = self._pressure_gradient(st.sources, p_f, st.L)
+        v_new = u_star - dt * grad_p / m.density
+        if m.divergence_relaxation > 0.0:
+            self._leftover = np.zeros(nf)
+            if m.relaxed_leftover == "all":
+                v_new_s = [v_new] + [shepard_average(om, v_new, *lists) for om, lists in zip(st.omega, st.bf)]
+                for x_b, vol_b, offsets, nbrs, grad, u_b in _each(st.sources, v_new_s):
+                    op.divergence(st.xs, v_new, st.L, x_b, u_b, vol_b, offsets, nbrs, grad, self._leftover)
+            for b, lists, om in zip(self.boundaries, st.bf, st.omega):
+                if not b.moving:
+                    # the flow away from the wall, and into it no more than the projection's own residue at rest
+                    # (WALL_RESIDUE of the speed scale): an impact's flow into a wall is stopped within the step
+                    cap = WALL_RESIDUE * m.speed_scale * np.sqrt(b.vol)
+                    b.leftover = np.minimum(normal_flux(b.x, b.u_end, b.normal, st.xs, v_new, om, *lists), cap)
+        return v_new
+
+    def _boundary_loads(self, st: "Stencil", p_f, dt: float) -> None:
+        """Each boundary set's pressure force (the reaction of the symmetric pair terms, Eq. 46-47) and the work
+        a moving set does on the fluid over the step."""
+        for b, lists in zip(self.boundaries, st.bf):
+            b.force = pressure_forces(b.x, b.p, b.vol, st.xs, p_f, self.vol, *lists, self.model.h)
+            if b.moving:
+                self.work[b.name] += dt * energy.boundary_power(b.force, b.v)
+
+    def _check_finite(self, dt: float, x_new, v_new, p_f) -> None:
+        nf = len(self.x)
+        for name, arr in (("velocity", v_new), ("position", x_new), ("pressure", p_f)):
+            if not all_finite(arr):
+                bad = int(np.nonzero(~np.isfinite(arr).reshape(nf, -1).all(axis=1))[0][0])
+                raise FluidInstability(f"non-finite {name} at fluid particle {bad} (position "
+                                       f"{self.x[bad, 0]:.6g}, {self.x[bad, 1]:.6g}) in step {self.steps + 1}, "
+                                       f"t = {self.t + dt:.6g} s")
 
     # ------------------------------------------------------------------ pieces of the step
     def _kept_leftover(self, dt: float) -> float:
@@ -384,7 +449,7 @@ class FluidSolver:
         sets = [(x, self.vol, ff)] + [(b.x, b.vol, lists) for b, lists in zip(self.boundaries, fb)]
         if grads is None:
             grads = [pair_gradients(x, x_b, *lists, self.model.h) for x_b, _, lists in sets]
-        return [(x_b, vol_b, *lists, g) for (x_b, vol_b, lists), g in zip(sets, grads)]
+        return [Source(x_b, vol_b, *lists, g) for (x_b, vol_b, lists), g in zip(sets, grads)]
 
     def _position_divergence(self, x, S, volumes):
         """div r of the fluid particles at x over the source sets S, with `volumes` per set."""
@@ -600,15 +665,15 @@ class FluidSolver:
                 "potential": energy.potential(m.density, self.vol, self.x, m.gravity), "work": dict(self.work),
                 "removed": self.removed_energy}
 
-    def save_state(self) -> dict:
+    def get_state(self) -> dict:
         """A copy of the whole state (fluid and boundary sets), independent of later steps."""
-        state = {k: copy.deepcopy(v) for k, v in vars(self).items() if k not in self.NOT_STATE}
-        state["boundaries"] = [b.state() for b in self.boundaries]
+        state = {k: copy.deepcopy(getattr(self, k)) for k in self.STATE}
+        state["boundaries"] = [b.get_state() for b in self.boundaries]
         state["history_length"] = len(self.history)
         return state
 
-    def restore_state(self, state: dict) -> None:
-        """Return to a state from save_state() (which can be restored again); the steps logged since it was taken
+    def set_state(self, state: dict) -> None:
+        """Return to a state from get_state() (which can be restored again); the steps logged since it was taken
         are dropped from `history`, so that the repeated steps of a coupling window are logged once."""
         for key, value in state.items():
             if key not in ("boundaries", "history_length"):

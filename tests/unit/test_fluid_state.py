@@ -21,39 +21,46 @@ def _run(solver, steps=3):
 
 
 def test_steps_after_a_restore_repeat_the_first_ones_bit_for_bit(solver):
-    state = solver.save_state()
+    state = solver.get_state()
     x1, p1, wall1 = _run(solver)
-    solver.restore_state(state)
+    solver.set_state(state)
     x2, p2, wall2 = _run(solver)
     assert np.array_equal(x1, x2) and np.array_equal(p1, p2)
     assert all(np.array_equal(a, b) for a, b in zip(wall1, wall2))
 
 
 def test_a_state_can_be_restored_twice(solver):
-    state = solver.save_state()
+    state = solver.get_state()
     _run(solver, 2)
-    solver.restore_state(state)
+    solver.set_state(state)
     _run(solver, 2)
-    solver.restore_state(state)
+    solver.set_state(state)
     assert solver.t == 0.0 and solver.steps == 0
 
 
 def test_the_steps_logged_after_the_save_are_dropped_on_restore(solver):
     _run(solver, 1)
-    state = solver.save_state()
+    state = solver.get_state()
     _run(solver, 2)
-    solver.restore_state(state)
+    solver.set_state(state)
     assert [r["step"] for r in solver.history] == [1]
 
 
-def test_every_attribute_but_the_configuration_is_state(solver):
-    # an attribute added to the solver later takes part in save/restore without being listed anywhere
+def test_every_attribute_is_state_or_configuration_by_decision(solver):
+    # an attribute added to the solver later must be listed as one or the other (STATE or CONFIGURATION)
+    _run(solver, 1)
+    assert set(vars(solver)) == set(solver.STATE) | set(solver.CONFIGURATION)
+    assert not set(solver.STATE) & set(solver.CONFIGURATION)
+    state = solver.get_state()
+    assert set(state) == set(solver.STATE) | {"boundaries", "history_length"}
+
+
+def test_an_unlisted_attribute_is_not_state(solver):
     solver.new_counter = 7
-    state = solver.save_state()
+    state = solver.get_state()
     solver.new_counter = 8
-    solver.restore_state(state)
-    assert solver.new_counter == 7
-    assert set(state) == set(vars(solver)) - set(solver.NOT_STATE) | {"boundaries", "history_length"}
+    solver.set_state(state)
+    assert "new_counter" not in state and solver.new_counter == 8
 
 
 def test_step_records_read_out_inside_an_iteration_come_back_on_restore():
