@@ -8,7 +8,7 @@ A checkpoint (its file: sphfsi.core.output.checkpoint) is a map:
     sequence      its number in the run (0 at t = 0)
     case_sha256   of the resolved raw case (another case's checkpoint is not taken)
     run           the run loop: steps so far, the event clock's counters, wall time so far, warnings so far
-    coupling      the coupling scheme's state (scheme.state(): time, windows, counts, the last window's answers,
+    coupling      the coupling scheme's state (scheme.get_state(): time, windows, counts, the last window's answers,
                   the acceleration's history, e.g. IQN-ILS columns, Aitken's factor)
     participants  kind -> {"via": "participant" or "fmu", "state": the participant's get_state()} (got through the
                   contract, so over ZeroMQ a service's state travels in its reply)
@@ -66,7 +66,7 @@ class Checkpoints:
     def write(self, t: float, run: dict, output: dict) -> None:
         start = time.perf_counter()
         content = {"format": FORMAT, "time": float(t), "sequence": self.sequence, "case_sha256": self.digest,
-                   "run": run, "coupling": self.scheme.state(),
+                   "run": run, "coupling": self.scheme.get_state(),
                    "participants": {p.kind: {"via": self.vias[p.kind], "state": p.get_state()}
                                     for p in self.participants},
                    "output": output}

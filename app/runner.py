@@ -303,7 +303,7 @@ def _run(case, raw, source, out_dir, quiet, participants, transport, solid="serv
 
         def checkpoint(t):
             run = {"steps": steps, "clock": list(clock.counts), "wall_time": before["wall_time"] + progress.wall_time,
-                   "warnings": warnings.count, "energy": account.state() if account is not None else None}
+                   "warnings": warnings.count, "energy": account.get_state() if account is not None else None}
             output = {**writer.position(), "steps": {k: log.position() for k, log in logs.items()}}
             checkpoints.write(t, run, output)
 

@@ -157,7 +157,7 @@ class EnergyAccount:
                            f"run's energy scale {self.scale:.4g} J/m, above case.interface_energy_tolerance = "
                            f"{self.interface_tolerance:g}): the run is unstable", t, "interface")
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         """What a checkpoint keeps of the account (a resumed run measures its drift from the same start)."""
         def sums(s):
             return None if s is None else [dict(d) for d in s]

@@ -60,7 +60,7 @@ class Acceleration:
     def update(self, x, x_tilde) -> np.ndarray:
         raise NotImplementedError
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         """What the method has learnt so far (a checkpoint's part of it): arrays and numbers."""
         return {}
 
@@ -130,7 +130,7 @@ class Aitken(Acceleration):
         self._r_prev = r
         return x + self.omega * r
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         return {"omega": self.omega, "r_prev": self._r_prev}
 
     def set_state(self, state: dict) -> None:
@@ -211,7 +211,7 @@ class IQNILS(Acceleration):
         c = _back_substitute(rr, -(q.T @ r))
         return x_tilde + np.column_stack(self._w) @ c
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         return {"window": self._window, "v": [c.copy() for c in self._v], "w": [c.copy() for c in self._w],
                 "tag": list(self._tag), "r_prev": self._r_prev, "xt_prev": self._xt_prev, "filtered": self.filtered}
 

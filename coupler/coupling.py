@@ -133,7 +133,7 @@ class Uncoupled(_Sampling):
     def description(self) -> dict:
         return {"scheme": "none (the participants advance on their own: no coupling is built)"}
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         """The scheme's own state, for a checkpoint (the participants keep theirs): none here."""
         return {"scheme": self.name}
 
@@ -189,7 +189,7 @@ class _Coupled(_Sampling):
                 "mean_iterations": self.iterations / self.windows if self.windows else 0.0,
                 "not_converged": self.not_converged}
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         """The coupler's state at a window's end, for a checkpoint: time, windows, counts, the last window's
         answers (the probe columns), and what each scheme adds (state_extra). The fluid's stable step, which sets the
         next window, is the fluid's own state."""
@@ -240,7 +240,7 @@ class ExplicitStaggered(_Coupled):
         return explicit_remedy(self.interface)
 
     def state_extra(self) -> dict:
-        return {"force_history": self.force_history.state()}
+        return {"force_history": self.force_history.get_state()}
 
     def set_state_extra(self, state: dict) -> None:
         self.force_history.set_state(state["force_history"])
@@ -387,7 +387,7 @@ class Implicit(_Coupled):
 
     def state_extra(self) -> dict:
         return {"x0": _array(self._x0), "u_last": _array(self._u_last), "u_before": _array(self._u_before),
-                "dt_last": self._dt_last, "acceleration": self.acceleration.state(),
+                "dt_last": self._dt_last, "acceleration": self.acceleration.get_state(),
                 "acceleration_kind": self.acceleration.name}
 
     def set_state_extra(self, state: dict) -> None:

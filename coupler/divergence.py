@@ -49,7 +49,7 @@ class ForceAlternation:
         del self.forces[:-(self.WINDOWS + 1)], self.factors[:-self.WINDOWS]
         return self.alternating(self.WINDOWS)
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         return {"forces": [f.copy() for f in self.forces], "factors": list(self.factors)}
 
     def set_state(self, state: dict) -> None:

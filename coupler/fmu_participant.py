@@ -32,7 +32,7 @@ import numpy as np
 from sphfsi.core.protocol.contract import CallOutOfOrder, ParticipantFailure, points, state_of
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-STATE_FORMAT = "sphfsi-solid-fmu-state-1"   # get_state(): the FMU's serialised state and this side's counters
+STATE_FORMAT = "sphfsi-solid-fmu-state-2"   # get_state(): the FMU's serialised state and this side's counters
 _LOCALS = ("solid_time", "solid_steps", "kinetic_energy", "strain_energy")
 
 

@@ -86,7 +86,7 @@ class BoundarySet:
     # the set's configuration; every other field is state (positions, velocities, pressures, forces, ...)
     CONFIGURATION = ("name", "moving", "fluid_side_normals", "inertia", "velocity_at_step_end")
 
-    def state(self) -> dict:
+    def get_state(self) -> dict:
         """Copies of the fields that change as the fluid steps."""
         return {f.name: copy.deepcopy(getattr(self, f.name)) for f in fields(self) if f.name not in self.CONFIGURATION}
 

@@ -216,7 +216,7 @@ class FluidParticipant:
 
     def save(self):
         kinematics_v = None if self._kinematics_v is None else self._kinematics_v.copy()
-        self._saved = (self.solver.save_state(), self._kinematics_time, kinematics_v)
+        self._saved = (self.solver.get_state(), self._kinematics_time, kinematics_v)
         self._drained_since_save = []
 
     def restore(self):
@@ -229,15 +229,15 @@ class FluidParticipant:
         # dropped with the rest of its history
         self.solver.history = self._drained_since_save + self.solver.history
         self._drained_since_save = []
-        self.solver.restore_state(state)
+        self.solver.set_state(state)
 
     def get_state(self) -> dict:
         """The whole fluid state (the solver's, with its boundary sets, and the structure's last kinematics), for
         a checkpoint."""
         kinematics_v = None if self._kinematics_v is None else self._kinematics_v.copy()
         # the pressure solver's kept AMG hierarchy, as the matrix it was made from: resumed, the same ones follow
-        return {"format": STATE_FORMAT, "solver": self.solver.save_state(), "kinematics_time": self._kinematics_time,
-                "kinematics_v": kinematics_v, "ppe": self.solver.ppe.reuse_state()}
+        return {"format": STATE_FORMAT, "solver": self.solver.get_state(), "kinematics_time": self._kinematics_time,
+                "kinematics_v": kinematics_v, "ppe": self.solver.ppe.get_state()}
 
     def set_state(self, state: dict) -> float:
         state_of(state, STATE_FORMAT, "the fluid participant")
@@ -262,11 +262,11 @@ class FluidParticipant:
         if v is not None:
             v = points(v, "set_state: fluid state: kinematics_v", self.interface_size()).copy()
         try:   # the kept matrix has one row per fluid and boundary particle, no more
-            self.solver.ppe.set_reuse_state(ppe_state, rows=len(solver["x"]) + sum(len(b) for b in
+            self.solver.ppe.set_state(ppe_state, rows=len(solver["x"]) + sum(len(b) for b in
                                                                                     self.solver.boundaries))
         except ValueError as e:
             raise ValueError(f"set_state: fluid state: {e}") from None
-        self.solver.restore_state(solver)
+        self.solver.set_state(solver)
         self._kinematics_time, self._kinematics_v = t, v
         self._last_force = None   # the state's own structure force is the one its kinematics answer
         return self.solver.t

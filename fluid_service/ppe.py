@@ -265,8 +265,7 @@ def laplacian_rows(pos_a, alpha, offsets, nbrs, grad, pos_s, vol_s, h, correctio
 
     offsets, nbrs, grad, pos_s, vol_s: sequences of K arrays, one per source set (its CSR offsets of the n query
     particles, neighbour indices and pair gradients, its positions and volumes); set k's columns follow set
-    k - 1's. The sets are read where they are (the fluid step's concatenating them cost 0.3 ms a step at the
-    dam break: 1.6 MB copied).
+    k - 1's. The sets are read where they are, not concatenated first (docs/benchmarks.md, the step's costs).
 
     correction: None for Eq. 12 as written, or the query particles' kernel-gradient corrections L_a (n, 2, 2)
     for the consistent rows: each row less m_a . (grad P)_a, m_a = sum_b k_ab r_ab and (grad P)_a the corrected
@@ -402,7 +401,7 @@ def _unanchored(indptr, indices, data):
 @nb.njit(cache=True, nogil=True)
 def _first_without_positive_diagonal(indptr, indices, data):
     """The first row whose diagonal (its entries in the diagonal's column summed, as scipy's diagonal() does) is
-    not positive, or -1: one pass, where scipy's diagonal() and the comparison took 0.12 ms a fluid step."""
+    not positive, or -1, in one pass (cheaper than scipy's diagonal() and a comparison)."""
     for i in range(indptr.shape[0] - 1):
         d = 0.0
         for k in range(indptr[i], indptr[i + 1]):
@@ -435,9 +434,7 @@ def check_anchored(A, search_groups: bool = True):
 
 # One Gauss-Seidel sweep forward before the coarse-grid correction and one backward after it (the V-cycle stays
 # symmetric), instead of pyamg's default of a symmetric (forward + backward) sweep on each side: half the
-# smoothing per cycle for at most one iteration more. The dam break's PPE to 5e-9 (one run, same matrices):
-# 4 418 rows 7 -> 6 BiCGSTAB iterations, 20.5 -> 13.4 ms; 15 000 rows 8 -> 7, 77.8 -> 50.9 ms. Jacobi (11 and 14
-# iterations), PMIS coarsening (9, 12) and a strength threshold of 0.5 (6 iterations, more levels) were slower.
+# smoothing per cycle for at most one iteration more; measured against the alternatives in docs/benchmarks.md.
 RS_PRESMOOTHER = ("gauss_seidel", {"sweep": "forward"})
 RS_POSTSMOOTHER = ("gauss_seidel", {"sweep": "backward"})
 # the compiled solve applies the coarsest level's dense inverse; pyamg stops coarsening at 500 rows, so this is
@@ -455,11 +452,10 @@ class PressureSolver:
                             aggregation) preconditioning BiCGSTAB
     The ILU preconditioners are rebuilt for every call. The AMG hierarchy serves up to `amg_reuse` calls: the
     particles move a fraction of a spacing per step, so the hierarchy of a step's matrix stays a good
-    preconditioner of the next ones once its finest level is the new matrix (the dam break at 3200 particles:
-    BiCGSTAB iterations 6.29 per step rebuilt every step, 6.37 rebuilt every 20th; PPE time -40 %). It is rebuilt
+    preconditioner of the next ones once its finest level is the new matrix (docs/benchmarks.md). It is rebuilt
     sooner when the matrix changes size (particles removed) or a solve needs more than REBUILD_AFTER iterations
     beyond what the fresh one needed. The hierarchy's source matrix and counts are part of the fluid's state
-    (reuse_state / set_reuse_state), so that a run resumed from a checkpoint makes the same hierarchies.
+    (get_state / set_state), so that a run resumed from a checkpoint makes the same hierarchies.
     The residual reported is recomputed from the returned p, not taken from the Krylov recursion.
     With the Ruge-Stuben hierarchy the BiCGSTAB iterations and V-cycles run compiled (multigrid.py: the same
     recursion and cycle, one numba call per solve instead of pyamg's and scipy's Python loops).
@@ -496,7 +492,7 @@ class PressureSolver:
     def solve(self, A, b, x0=None, anchored: bool = False):
         """Returns (p, info), info = {"iterations", "residual", "method", "setup_seconds", "solve_seconds"}.
         `anchored`: the caller has given every connected group a Dirichlet row already (the fluid step does,
-        solver._anchor), so the group search (4 ms a step at 10 000 particles) is not repeated here."""
+        solver._anchor), so the group search is not repeated here."""
         if not isinstance(A, sp.csr_matrix):
             A = sp.csr_matrix(A)
         b = np.asarray(b, dtype=np.float64)
@@ -584,7 +580,7 @@ class PressureSolver:
         elif iterations > self._fresh + self.REBUILD_AFTER:
             self._stale = True
 
-    def reuse_state(self):
+    def get_state(self):
         """What the kept hierarchy was built from and how far it has served (None: none kept)."""
         if self._hierarchy is None:
             return None
@@ -592,8 +588,8 @@ class PressureSolver:
         return {"data": data.copy(), "indices": indices.copy(), "indptr": indptr.copy(), "shape": list(shape),
                 "uses": self._uses, "fresh": self._fresh, "stale": self._stale}
 
-    def set_reuse_state(self, state, rows: int | None = None) -> None:
-        """Rebuild the hierarchy a reuse_state() describes (the same hierarchy: its setup is deterministic);
+    def set_state(self, state, rows: int | None = None) -> None:
+        """Rebuild the hierarchy a get_state() describes (the same hierarchy: its setup is deterministic);
         `rows`: the matrix size the caller's system has (a kept matrix of another size is refused)."""
         if state is None:
             self._hierarchy = self._source = self._flat = None

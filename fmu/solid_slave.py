@@ -17,8 +17,9 @@ The interface is the solid's interface particles (case with a fluid); a solid-on
 the probes are outputs.
 
 FMU state: fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate keep and restore complete copies of the solid
-(the participant's snapshot, the inputs, the time, the failure status); fmi2SerializeFMUstate writes such a state
-as bytes (numpy .npz, no pickled objects) and fmi2DeSerializeFMUstate reads it back, into any instance of the same
+(the participant's get_state(), the inputs, the time, the failure status); fmi2SerializeFMUstate writes such a
+state as bytes in the wire format (core/protocol/wire.py: msgpack, nothing pickled), as checkpoints and services
+carry states, and fmi2DeSerializeFMUstate reads it back, into any instance of the same
 FMU built with the same parameter values.
 
 Bad calls: the FMU's binary is a guard layer (fmu/fmi2_guard.c, see sphfsi.fmu.build) that refuses calls in the
@@ -34,7 +35,6 @@ step (do_step returning False) is fmi2Discard:
   - an unstable solid: the step is discarded with the solver's message (the state is the failed one).
 """
 import ctypes
-import io
 import json
 import math
 import sys
@@ -46,12 +46,13 @@ from pythonfmu.enums import Fmi2Status
 
 from sphfsi.core.case import CaseError, validate_case
 from sphfsi.core.case.schema import Case
+from sphfsi.core.protocol import wire
 from sphfsi.core.protocol.contract import ParticipantFailure, state_of
 from sphfsi.solid_service.participant import SolidParticipant
 
 CASE_FILE = "case.json"
 LOCALS = ("solid_time", "solid_steps", "kinetic_energy", "strain_energy")
-STATE_FORMAT = "sphfsi-solid-fmu-state-1"
+STATE_FORMAT = "sphfsi-solid-fmu-state-2"
 
 # pythonfmu 0.7's native loader (findClass) releases a borrowed reference to the slave module's namespace each
 # time an FMU is instantiated; without a reference taken back per instance, the second instance of an FMU in one
@@ -82,37 +83,6 @@ def with_parameters(raw: dict, values: dict[str, float]) -> dict:
         else:
             raw["solid"]["material"][name] = value
     return raw
-
-
-def state_to_bytes(state: dict) -> bytes:
-    """A nested dict of arrays, numbers, strings, booleans and None as .npz bytes (keys joined by '/')."""
-    flat = {}
-
-    def put(prefix, obj):
-        if isinstance(obj, dict):
-            for k, v in obj.items():
-                put(f"{prefix}/{k}" if prefix else str(k), v)
-        elif obj is not None:
-            flat[prefix] = np.asarray(obj)
-    put("", state)
-    buf = io.BytesIO()
-    np.savez(buf, **flat)
-    return buf.getvalue()
-
-
-def state_from_bytes(data: bytes) -> dict:
-    state = {}
-    with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as npz:
-        for key in npz.files:
-            value = npz[key]
-            if value.ndim == 0:
-                value = value.item()
-            node = state
-            *path, leaf = key.split("/")
-            for k in path:
-                node = node.setdefault(k, {})
-            node[leaf] = value
-    return state
 
 
 class SolidSlave(Fmi2Slave):
@@ -361,7 +331,7 @@ class SolidSlave(Fmi2Slave):
 
     # ---- FMU state -------------------------------------------------------------------------------------
     def _get_fmu_state(self):
-        return {"format": STATE_FORMAT, "solid": self.participant.snapshot(), "fx": self.fx.copy(),
+        return {"format": STATE_FORMAT, "solid": self.participant.get_state(), "fx": self.fx.copy(),
                 "fy": self.fy.copy(), "time": self._time, "t0": self._t0, "failed": self._failed,
                 "initialised": self._initialised, "parameters": dict(self._built_with)}
 
@@ -375,7 +345,7 @@ class SolidSlave(Fmi2Slave):
             if state["fx"].shape != self.fx.shape:
                 raise ValueError(f"the state has {len(state['fx'])} interface particles, this instance "
                                  f"{len(self.fx)}")
-            self.participant.restore_snapshot(state["solid"])
+            self.participant.set_state(state["solid"])
         except Exception as e:
             self._refuse(f"fmi2SetFMUstate: {e}; later steps are refused")
             return
@@ -387,14 +357,14 @@ class SolidSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return state_to_bytes(state)
+        return wire.encode(state)   # the wire format: what a checkpoint and a service's get_state carry
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
         try:
-            return state_from_bytes(data)
-        except Exception as e:  # not bytes of a state: fmi2SetFMUstate with it is refused (logged there)
-            return {"format": f"unreadable serialized state of {len(data)} bytes ({type(e).__name__})"}
+            return wire.decode(bytes(data))
+        except wire.WireError as e:   # not bytes of a state: fmi2SetFMUstate with it is refused (logged there)
+            return {"format": f"unreadable serialized state of {len(data)} bytes ({e})"}
 
 
 _DESCRIPTIONS = {

@@ -82,30 +82,22 @@ class SolidParticipant:
         return {"solid_steps": steps}
 
     def save(self):
-        self._saved = self.snapshot()
+        self._saved = self.solver.get_state()
 
     def restore(self):
         if self._saved is None:
             raise CallOutOfOrder("restore() without a save() before it")
-        self.restore_snapshot(self._saved)
-
-    def snapshot(self) -> dict:
-        """A copy of the whole solid state (arrays and counters), independent of later steps: any number can be
-        kept (the FMU's get/set FMU state); save()/restore() keep one."""
-        return self.solver.save_state()
-
-    def restore_snapshot(self, state: dict) -> None:
-        """Return to a state from snapshot() (the state is not consumed: it can be restored again)."""
-        self.solver.restore_state(state)
+        self.solver.set_state(self._saved)   # the kept state is not consumed: it can be restored again
 
     def get_state(self) -> dict:
-        """The whole solid state (its solver's arrays, time and step count), for a checkpoint."""
-        return {"format": STATE_FORMAT, "solver": self.snapshot()}
+        """The whole solid state (its solver's arrays, time and step count), independent of later steps: for a
+        checkpoint, and any number of them for the FMU's get/set FMU state."""
+        return {"format": STATE_FORMAT, "solver": self.solver.get_state()}
 
     def set_state(self, state: dict) -> float:
         state_of(state, STATE_FORMAT, "the solid participant")
         same_form(self.get_state(), state, "solid state")
-        self.restore_snapshot(state["solver"])
+        self.solver.set_state(state["solver"])
         return self.solver.t
 
     # the solid's energy account (core/energy.py): what it holds and the work the fluid's loads have done on it

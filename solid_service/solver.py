@@ -157,12 +157,12 @@ class SolidSolver:
         sel = slice(None) if indices is None else np.asarray(indices)
         return self.p.x[sel].copy(), self.p.v[sel].copy()
 
-    def save_state(self) -> dict:
+    def get_state(self) -> dict:
         return {"x": self.p.x.copy(), "v": self.p.v.copy(), "acc": self.acc.copy(), "f_ext": self.f_ext.copy(),
                 "F": self.F.copy(), "sigma": self.sigma.copy(), "P": self.P.copy(), "C": self.C.copy(),
                 "work": self._work.copy(), "ext_work": self._ext_work.copy(), "t": self.t, "steps": self.steps}
 
-    def restore_state(self, state: dict) -> None:
+    def set_state(self, state: dict) -> None:
         for key in ("x", "v"):
             getattr(self.p, key)[:] = state[key]
         for key in ("acc", "f_ext", "F", "sigma", "P", "C"):

@@ -79,7 +79,7 @@ def _history(acceleration, steps=4, n=6, seed=2):
 def test_an_acceleration_put_back_to_its_state_goes_on_bit_for_bit(kind, params):
     original = make_acceleration(kind, **params)
     x, a = _history(original)
-    state = files.decode(files.encode({"s": original.state()}))["s"]   # as a checkpoint file carries it
+    state = files.decode(files.encode({"s": original.get_state()}))["s"]   # as a checkpoint file carries it
     copy = make_acceleration(kind, **params)
     copy.set_state(state)
     for acc in (original, copy):
@@ -95,7 +95,7 @@ def test_the_explicit_schemes_force_history_is_kept():
     for f in ([1.0, 0.0], [-3.0, 0.1], [9.5, 0.0]):
         history.add(f)
     copy = ForceAlternation()
-    copy.set_state(files.decode(files.encode({"s": history.state()}))["s"])
+    copy.set_state(files.decode(files.encode({"s": history.get_state()}))["s"])
     assert copy.add([-30.0, 0.0]) == history.add([-30.0, 0.0]) and copy.describe() == history.describe()
 
 

@@ -81,7 +81,7 @@ def test_an_account_resumed_from_its_state_measures_from_the_same_start():
     account.record(0.0, [0.0, 100.0, 0.0, 0.0, 0.0])
     account.record(1.0, [1.0, 95.0, 0.0, 0.0, 0.0])
     resumed = EnergyAccount(FLUID, scale=0.0, tolerance=0.01)
-    resumed.set_state(account.state())
+    resumed.set_state(account.get_state())
     assert resumed.record(2.0, [2.0, 95.0, 0.0, 0.0, 0.0]) == account.record(2.0, [2.0, 95.0, 0.0, 0.0, 0.0])
 
 

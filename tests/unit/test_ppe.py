@@ -194,7 +194,7 @@ def test_a_kept_amg_hierarchy_serves_amg_reuse_solves_then_is_rebuilt():
     for A, b in _drifting(7):
         _, info = solver.solve(A, b)
         assert info["residual"] <= solver.rtol
-        uses.append(solver.reuse_state()["uses"])
+        uses.append(solver.get_state()["uses"])
     assert uses == [1, 2, 3, 1, 2, 3, 1]
 
 
@@ -211,7 +211,7 @@ def test_a_matrix_of_another_size_gets_a_new_hierarchy():
     solver.solve(A, b)
     (A2, b2), = _drifting(1, n_side=25)
     solver.solve(A2, b2)
-    assert solver.reuse_state()["uses"] == 1 and solver.reuse_state()["shape"] == list(A2.shape)
+    assert solver.get_state()["uses"] == 1 and solver.get_state()["shape"] == list(A2.shape)
 
 
 def test_a_solver_given_the_kept_state_solves_to_the_same_bits():
@@ -221,7 +221,7 @@ def test_a_solver_given_the_kept_state_solves_to_the_same_bits():
     for A, b in problems[:2]:
         first.solve(A, b)
     resumed = PressureSolver("amg", amg_reuse=4)
-    resumed.set_reuse_state(first.reuse_state())
+    resumed.set_state(first.get_state())
     for A, b in problems[2:]:
         p1, _ = first.solve(A, b)
         p2, _ = resumed.solve(A, b)
@@ -234,7 +234,7 @@ def test_a_solver_given_the_kept_state_solves_to_the_same_bits():
                                   "fresh": 1, "stale": False}])
 def test_a_kept_state_that_is_no_matrix_is_refused(bad):
     with pytest.raises(ValueError, match="PPE state"):
-        PressureSolver("amg").set_reuse_state(bad)
+        PressureSolver("amg").set_state(bad)
 
 
 def test_a_system_the_caller_anchored_skips_the_group_search_but_not_the_diagonal():

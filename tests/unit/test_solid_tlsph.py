@@ -86,10 +86,10 @@ def test_save_restore_reproduces_the_same_trajectory():
     s.p.v[:, 1] = 0.1 * np.sin(s.p.X[:, 0] * 30)
     s._refresh_acceleration()
     s.advance_to(30 * s.model.stable_dt)
-    state = s.save_state()
+    state = s.get_state()
     s.advance_to(s.t + 50 * s.model.stable_dt)
     x1 = s.p.x.copy()
-    s.restore_state(state)
+    s.set_state(state)
     s.advance_to(s.t + 50 * s.model.stable_dt)
     assert np.array_equal(s.p.x, x1)
 
