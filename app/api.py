@@ -17,8 +17,10 @@ import math
 import os
 import tempfile
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Union
 
 import numpy as np
 
@@ -35,6 +37,10 @@ from .participants import SOLIDS, TRANSPORTS
 
 VALIDATION_JSON = "validation.json"
 
+PathLike = Union[str, os.PathLike]
+# overrides as a dict {"key.path": value} or as --set texts ["key.path=value", ...]
+Overrides = Union[Mapping[str, Any], Sequence[str], None]
+
 
 @dataclass(frozen=True)
 class LoadedCase:
@@ -48,7 +54,7 @@ class LoadedCase:
     def name(self) -> str:
         return self.case.case.name
 
-    def with_overrides(self, overrides) -> "LoadedCase":
+    def with_overrides(self, overrides: Overrides) -> "LoadedCase":
         """The same case file with more overrides (applied after the first ones)."""
         return load_case(self.source, [*self.overrides, *_override_texts(overrides)])
 
@@ -82,7 +88,7 @@ def _override_texts(overrides) -> list[str]:
     return [str(o) for o in overrides]
 
 
-def load_case(path, overrides=None, fidelity: str | None = None) -> LoadedCase:
+def load_case(path: PathLike, overrides: Overrides = None, fidelity: str | None = None) -> LoadedCase:
     """Read the case file at `path` with `overrides` ({"key.path": value} or ["key.path=value"], as --set) and
     `fidelity` (draft, standard or fine, as --fidelity; overrides win over it). Raises CaseError."""
     texts = ([f"case.fidelity={fidelity}"] if fidelity is not None else []) + _override_texts(overrides)
@@ -120,8 +126,9 @@ def _as_case(case) -> LoadedCase:
     raise CaseError(f"run: expected a case from sphfsi.load_case or a case file path, got {type(case).__name__}")
 
 
-def run(case, out=None, *, transport: str = "zmq", solid: str | None = None, overwrite: bool = False,
-        quiet: bool = True, threads: int | None = None, endpoints: dict | None = None, curve=None,
+def run(case: "LoadedCase | PathLike", out: PathLike | None = None, *, transport: str = "zmq",
+        solid: str | None = None, overwrite: bool = False, quiet: bool = True, threads: int | None = None,
+        endpoints: dict[str, str] | None = None, curve: PathLike | None = None,
         restart_failed: int = 0, plots: bool = True, summary: bool | None = None) -> "Run":
     """Run `case` (a LoadedCase, or a case file path) into `out` (default runs/<case name>), as `sphfsi run`:
     `transport` "zmq" (services in child processes, the command line's default) or "inprocess"; `solid`
@@ -185,7 +192,7 @@ class Run:
     """A run directory read back (open_run): run.json, probes, validation, frames. Reads what is there when
     asked, so a run still going or killed can be looked at too."""
 
-    def __init__(self, directory):
+    def __init__(self, directory: PathLike):
         self.dir = Path(directory)
         if not self.dir.is_dir():
             raise CaseError(f"{self.dir}: no such run directory")
@@ -268,6 +275,6 @@ class Run:
         return sorted(self.dir.glob("*.png"))
 
 
-def open_run(directory) -> Run:
+def open_run(directory: PathLike) -> Run:
     """A finished (or running, or killed) run directory read back. Raises CaseError if it is none."""
     return Run(directory)
