@@ -135,7 +135,7 @@ def build_fluid_particles(case: Case, source: str, walls: list[BoundarySet]) -> 
 
 
 # particles across a fluid block below which its flow is not resolved: the dam break's front against the inviscid
-# MPS result is 21 % off with 2 across its column, 16 % with 4, 8 % with 10, 2.5 % with 20 (docs/tradeoff.md)
+# MPS result converges to a few per cent from 20 across its column (validation/expected.py, docs/tradeoff.md)
 WARN_ACROSS = 20
 
 
@@ -148,8 +148,8 @@ def resolution_warnings(case: Case) -> list[str]:
         if n < WARN_ACROSS:
             out.append(f"fluid block '{b.name}' is {n} particles across at dx = {dx:g} m, fewer than {WARN_ACROSS}: "
                        f"the kernel (support 2h = {2 * case.numerics.h_over_dx:g} dx) spans much of it, and its flow "
-                       "is not resolved (the dam break's front: 21 % off with 2 across, 16 % with 4, 8 % with 10, "
-                       "2.5 % with 20); a smaller numerics.dx")
+                       "is not resolved (the dam break's front: 8.2 % off with 10 across, 4.6 % with 20, 3.1 % with "
+                       "40); a smaller numerics.dx")
     return out
 
 

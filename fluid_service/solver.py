@@ -240,8 +240,8 @@ class FluidSolver:
             return
         speed = np.sqrt((self.v ** 2).sum(axis=1))   # which particle, for the message
         j = int(np.argmax(speed))
-        # below the default CFL a smaller step is no remedy: the projection's noise comes per step (the dam
-        # break at 40 across stopped at CFL 0.05 and 0.1, not at 0.25; docs/tradeoff.md, the time step)
+        # a run already below the default CFL is pointed back towards it: smaller steps buy the dam break no
+        # accuracy (docs/tradeoff.md, the time step), so a speed past the limit there is not the step's length
         step = ("fluid.time_step.cfl nearer 0.25 (smaller steps add the projection's per-step noise)"
                 if m.cfl < 0.25 else "a smaller fluid.time_step.cfl")
         raise FluidInstability(f"fluid speed {speed[j]:.4g} m/s at particle {j} (x = {self.x[j, 0]:.6g}, "
