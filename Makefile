@@ -16,8 +16,11 @@ $(BIN)/.installed: pyproject.toml
 demo: $(BIN)/.installed
 	$(BIN)/sphfsi run cases/elastic_gate.toml --set numerics.dx=0.0025 --out runs/demo --overwrite
 
+# the suite's files spread over this many worker processes (pytest-xdist; 0: all in this one)
+TEST_WORKERS ?= 2
+
 test: $(BIN)/.installed
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 validate: $(BIN)/.installed
 	$(BIN)/python -m pytest -m validation -s

@@ -4,7 +4,7 @@
                [--solid service|fmu] [--overwrite] [--threads N]
     sphfsi resume DIR [--quiet] [--transport zmq|inprocess] [--connect KIND=ENDPOINT ...]
     sphfsi study CASE.toml --vary KEY=V1,V2,... [--points 'KEY=V;KEY=V'] [--set ...] [--out DIR] [--workers N]
-                 [--scheduler ADDRESS] [--transport inprocess|zmq] [--quiet]
+                 [--scheduler ADDRESS [--scheduler-timeout S]] [--transport inprocess|zmq] [--quiet]
     sphfsi check CASE.toml [--set ...]
     sphfsi plot DIR
     sphfsi status DIR
@@ -89,6 +89,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="points run at once on this machine (default: one per core, at most one per point)")
     study.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run the points on an existing Dask cluster, e.g. tcp://HOST:8786")
+    study.add_argument("--scheduler-timeout", type=float, default=10.0, metavar="SECONDS",
+                       help="how long to wait for --scheduler to answer (default: 10)")
     study.add_argument("--transport", choices=TRANSPORTS, default="inprocess",
                        help="how each point's coupler reaches its participants (default: in the point's process)")
     study.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -326,11 +328,14 @@ def cmd_study(args) -> int:
         raise CaseError(f"--workers {args.workers}: must be at least 1")
     if args.workers is not None and args.scheduler is not None:
         raise CaseError("--workers and --scheduler exclude each other: an existing cluster has its own workers")
+    if not (math.isfinite(args.scheduler_timeout) and args.scheduler_timeout > 0):
+        raise CaseError(f"--scheduler-timeout {args.scheduler_timeout:g}: must be a positive number of seconds")
     from .study.sweep import run_study
     if args.out:
         usable_out_dir(Path(args.out), "--out")
     out, rows = run_study(args.case, args.vary, args.points, args.overrides, args.out, workers=args.workers,
-                          scheduler=args.scheduler, transport=args.transport, quiet=args.quiet)
+                          scheduler=args.scheduler, transport=args.transport, quiet=args.quiet,
+                          scheduler_timeout=args.scheduler_timeout)
     done = sum(r["status"] == "completed" for r in rows)
     print(f"study of {args.case}: {done} of {len(rows)} points completed; study.csv, study.md and pareto.png in {out}")
     return 0

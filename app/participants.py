@@ -14,7 +14,6 @@ from sphfsi.core.protocol.contract import KINDS
 TRANSPORTS = ("zmq", "inprocess")
 SOLIDS = ("service", "fmu")  # the solid participant as --transport says, or the solid FMU driven through fmpy
 FMU_FILE = "solid.fmu"       # the FMU of a --solid fmu run, built into its output directory
-CONNECT_TIMEOUT = 10.0       # [s] for a named service to answer the handshake
 
 
 # The largest request a launched service takes (ZMQ_MAXMSGSIZE): the case (at most 1 MiB) and batches of interface
@@ -88,7 +87,8 @@ def participants_for(case: Case, raw: dict, source: str, out_dir: Path, transpor
             by_kind.update({p.kind: p for p in in_process(case, source, rest)})
         else:
             for kind, endpoint in endpoints.items():
-                by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source, liveness, secure))
+                by_kind[kind] = stack.enter_context(_connected(kind, endpoint, raw, source, liveness, secure,
+                                                               services.connect_timeout))
             from sphfsi.coupler.launcher import remote_participants
             launched = stack.enter_context(remote_participants([k for k in rest if k not in by_kind], raw, source,
                                                                liveness=liveness,
@@ -108,8 +108,8 @@ def _client_options(directory: str | None, source: str):
     return security.client_options(keys, security.new_session()), keys is not None
 
 
-def _refused(endpoint: str) -> str | None:
-    """For a tcp endpoint: why nothing can be reached there (connection refused for CONNECT_TIMEOUT seconds, no
+def _refused(endpoint: str, wait: float) -> str | None:
+    """For a tcp endpoint: why nothing can be reached there (connection refused for `wait` seconds, no
     such host), found by plain connections before ZeroMQ's, which would retry in silence until its timeout and
     then blame the handshake; a service still starting (not yet bound) is waited for. None otherwise."""
     import socket
@@ -118,14 +118,15 @@ def _refused(endpoint: str) -> str | None:
     if scheme != "tcp":
         return None
     host, _, port = rest.rpartition(":")
-    deadline = time.monotonic() + CONNECT_TIMEOUT
+    deadline = time.monotonic() + wait
     while True:
         try:
-            with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT):
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=wait):
                 return None
         except ConnectionRefusedError:
             if time.monotonic() >= deadline:
-                return f"connection refused for {CONNECT_TIMEOUT:g} s: no service listens there"
+                return (f"connection refused for {wait:g} s (services.connect_timeout): no service listens "
+                        "there")
             time.sleep(0.1)
         except socket.gaierror as e:
             return f"unknown host {host!r} ({e.strerror or e})"
@@ -134,16 +135,16 @@ def _refused(endpoint: str) -> str | None:
 
 
 @contextmanager
-def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict, secure):
+def _connected(kind: str, endpoint: str, raw: dict, source: str, liveness: dict, secure, wait: float):
     """A service someone else started at `endpoint`; told to shut down after the run. `secure`: (the client
-    socket options, whether they hold CURVE keys)."""
+    socket options, whether they hold CURVE keys); `wait`: services.connect_timeout."""
     from sphfsi.coupler.remote import RemoteError, RemoteParticipant
     options, curve = secure
-    refused = _refused(endpoint)
+    refused = _refused(endpoint, wait)
     if refused:
         raise CaseError(f"{source}: {kind} service at {endpoint}: {refused}")
     try:
-        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=CONNECT_TIMEOUT, secure=options, **liveness)
+        remote = RemoteParticipant(endpoint, kind, raw, source, timeout=wait, secure=options, **liveness)
     except RemoteError as e:
         hint = "" if curve else " (a service started with --curve-secret answers only with --curve keys)"
         raise CaseError(f"{source}: {e}{hint if e.code in ('timeout', 'connection_lost') else ''}") from None

@@ -29,7 +29,7 @@ PACKAGES = ("core", "solid_service", "fluid_service", "fmu", "coupler", "validat
 
 
 def run_study(case_path, varies=(), listed=(), overrides=(), out_dir=None, workers=None, scheduler=None,
-              transport="inprocess", quiet=False, stream=None) -> tuple[Path, list[dict]]:
+              transport="inprocess", quiet=False, stream=None, scheduler_timeout=10.0) -> tuple[Path, list[dict]]:
     """Run every point of the study into out_dir/<point> and write study.csv, study.md and pareto.png there.
     Returns the study's folder and the rows in point order. Bad input (the case, the options) raises CaseError before anything runs;
     a point that cannot run or stops is a row with its status."""
@@ -55,7 +55,7 @@ def run_study(case_path, varies=(), listed=(), overrides=(), out_dir=None, worke
         raise CaseError(f"--out {out_dir}: cannot create the study's folder: {e.strerror or e}") from None
     meta = {"case": source, "case_name": case.case.name, "validation": case.validation.kind if case.validation
             else None, "keys": keys, "points": points}
-    client, cluster, threads = _client(scheduler, workers, len(runnable))
+    client, cluster, threads = _client(scheduler, workers, len(runnable), scheduler_timeout)
     started = time.monotonic()
     try:
         if scheduler is not None:
@@ -78,11 +78,11 @@ def run_study(case_path, varies=(), listed=(), overrides=(), out_dir=None, worke
     return out_dir, ordered
 
 
-def _client(scheduler, workers, n_points):
-    """(client, embedded cluster or None, numba threads per run or None)."""
+def _client(scheduler, workers, n_points, timeout=10.0):
+    """(client, embedded cluster or None, numba threads per run or None); `timeout` [s] for a scheduler's answer."""
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout="10s"), None, None
+            return Client(scheduler, timeout=f"{timeout:g}s"), None, None
         except (OSError, TimeoutError) as e:
             raise CaseError(f"--scheduler {scheduler}: no Dask scheduler answers there ({e})") from None
     cores = os.cpu_count() or 1

@@ -89,6 +89,9 @@ class Services(Strict):
     heartbeat_interval: Annotated[float, Field(ge=0.05, le=60.0)] = 1.0
     coupler_timeout: Annotated[float, Field(gt=0.0, le=7 * 24 * 3600.0)] = 120.0
     advance_timeout: PositiveFloat | None = None
+    # how long the coupler waits for a service named here to accept a connection and answer its handshake (one
+    # still starting is waited for; one refusing for this long is reported as not listening)
+    connect_timeout: Annotated[float, Field(gt=0.0, le=3600.0)] = 10.0
 
     @model_validator(mode="after")
     def _timeout_after_heartbeats(self):

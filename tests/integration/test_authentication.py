@@ -42,26 +42,36 @@ def _service_endpoint(coupler_pid: int) -> str:
     raise AssertionError("no solid service")
 
 
-def _foreign_requests(endpoint: str, mechanism: str) -> list:
+def _foreign_requests(endpoint: str, mechanisms=("null", "curve", "plain"), wait: float = 1.0) -> list:
     """Every foreign request without credentials ("null"), with a CURVE key nobody allowed ("curve") or with a
-    guessed password ("plain"); returns the answers that came."""
+    guessed password ("plain"), all sent at once; returns the answers that came within `wait` seconds."""
     ctx = zmq.Context.instance()
     _, raw = load_case(PLATE, ["numerics.dx=0.005"])
+    socks = []
+    for mechanism in mechanisms:
+        for op in FOREIGN_OPS:
+            sock = ctx.socket(zmq.REQ)
+            sock.setsockopt(zmq.LINGER, 0)
+            if mechanism == "plain":
+                sock.plain_username, sock.plain_password = security.PLAIN_USER, b"guessed-password-0123456789"
+            if mechanism == "curve":
+                public, secret = zmq.curve_keypair()
+                server_public, _ = zmq.curve_keypair()   # it does not know the service's key either
+                sock.curve_publickey, sock.curve_secretkey, sock.curve_serverkey = public, secret, server_public
+            sock.connect(endpoint)
+            args = {"initialise": [raw, "foreign.toml"], "advance": [0.02]}.get(op, [])
+            sock.send(wire.encode_request(1, op, args))
+            socks.append((op, sock))
+    poller = zmq.Poller()
+    for _, sock in socks:
+        poller.register(sock, zmq.POLLIN)
     answers = []
-    for op in FOREIGN_OPS:
-        sock = ctx.socket(zmq.REQ)
-        sock.setsockopt(zmq.LINGER, 0)
-        if mechanism == "plain":
-            sock.plain_username, sock.plain_password = security.PLAIN_USER, b"guessed-password-0123456789"
-        if mechanism == "curve":
-            public, secret = zmq.curve_keypair()
-            server_public, _ = zmq.curve_keypair()   # it does not know the service's key either
-            sock.curve_publickey, sock.curve_secretkey, sock.curve_serverkey = public, secret, server_public
-        sock.connect(endpoint)
-        args = {"initialise": [raw, "foreign.toml"], "advance": [0.02]}.get(op, [])
-        sock.send(wire.encode_request(1, op, args))
-        if sock.poll(1000):
-            answers.append((op, sock.recv()))
+    deadline = time.monotonic() + wait
+    while time.monotonic() < deadline:
+        for sock, _ in poller.poll(max(1, int(1000 * (deadline - time.monotonic())))):
+            answers.append((next(op for op, s in socks if s is sock), sock.recv()))
+            poller.unregister(sock)
+    for _, sock in socks:
         sock.close()
     return answers
 
@@ -79,7 +89,7 @@ def attacked(tmp_path_factory):
         assert time.monotonic() < deadline and coupler.poll() is None
         time.sleep(0.05)
     endpoint = _service_endpoint(coupler.pid)
-    answers = [a for mechanism in ("null", "curve", "plain") for a in _foreign_requests(endpoint, mechanism)]
+    answers = _foreign_requests(endpoint)
     _, err = coupler.communicate(timeout=300)
     return coupler.returncode, err, answers, base
 
@@ -216,17 +226,33 @@ def test_an_unreadable_credentials_descriptor_is_one_line_exit_2():
     assert result.returncode == 2 and "--credentials-fd 97" in result.stderr and "Traceback" not in result.stderr
 
 
-def _handshake(endpoint: str, password: bytes | None, session: str | None = None) -> bool:
-    sock = zmq.Context.instance().socket(zmq.REQ)
-    sock.setsockopt(zmq.LINGER, 0)
-    if session is not None:
-        sock.setsockopt(zmq.METADATA, f"{security.SESSION_PROPERTY}:{session}".encode())
-    if password is not None:
-        sock.plain_username, sock.plain_password = security.PLAIN_USER, password
-    sock.connect(endpoint)
-    sock.send(wire.encode_request(1, "handshake"))
-    answered = bool(sock.poll(5000)) and wire.decode_reply(sock.recv()).result["kind"] == "solid"
-    sock.close()
+def _handshakes(endpoint: str, attempts: list[tuple[bytes | None, str | None]], wait: float = 5.0) -> list[bool]:
+    """For each (password, session id): whether a handshake sent with it is answered. All are sent at once and
+    waited for together, `wait` seconds in all (a refused one is never answered)."""
+    ctx = zmq.Context.instance()
+    socks = []
+    for password, session in attempts:
+        sock = ctx.socket(zmq.REQ)
+        sock.setsockopt(zmq.LINGER, 0)
+        if session is not None:
+            sock.setsockopt(zmq.METADATA, f"{security.SESSION_PROPERTY}:{session}".encode())
+        if password is not None:
+            sock.plain_username, sock.plain_password = security.PLAIN_USER, password
+        sock.connect(endpoint)
+        sock.send(wire.encode_request(1, "handshake"))
+        socks.append(sock)
+    answered = [False] * len(socks)
+    poller = zmq.Poller()
+    for sock in socks:
+        poller.register(sock, zmq.POLLIN)
+    deadline = time.monotonic() + wait
+    while not all(answered) and time.monotonic() < deadline:
+        for sock, _ in poller.poll(max(1, int(1000 * (deadline - time.monotonic())))):
+            k = socks.index(sock)
+            answered[k] = wire.decode_reply(sock.recv()).result["kind"] == "solid"
+            poller.unregister(sock)
+    for sock in socks:
+        sock.close()
     return answered
 
 
@@ -234,12 +260,11 @@ def test_launched_loopback_service_answers_the_run_password_only():
     handle = launch("solid")
     try:
         assert isinstance(handle.client_keys, security.Password)   # on loopback: no encryption to pay for
-        assert _handshake(handle.endpoint, handle.client_keys.password, handle.session)
+        password = handle.client_keys.password
         # the password alone no longer reaches it: the launch handshake bound it to this coupler's session
-        assert not _handshake(handle.endpoint, handle.client_keys.password)
-        assert not _handshake(handle.endpoint, handle.client_keys.password, security.new_session())
-        assert not _handshake(handle.endpoint, None)
-        assert not _handshake(handle.endpoint, b"wrong" + handle.client_keys.password)
+        assert _handshakes(handle.endpoint, [(password, handle.session), (password, None),
+                                             (password, security.new_session()), (None, None),
+                                             (b"wrong" + password, None)]) == [True, False, False, False, False]
         assert "<hidden>" in repr(handle.client_keys)
     finally:
         handle.stop()

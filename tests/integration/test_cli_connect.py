@@ -16,7 +16,8 @@ QUICK = ["--set", "numerics.dx=0.005", "--set", "case.end_time=0.002"]
 def nobody_listens(tmp_path_factory):
     out = tmp_path_factory.mktemp("connect") / "a"
     result = subprocess.run([sys.executable, "-m", "sphfsi", "run", str(PLATE), "--out", str(out),
-                             "--quiet", "--connect", "solid=tcp://127.0.0.1:9"] + QUICK,
+                             "--quiet", "--connect", "solid=tcp://127.0.0.1:9", "--set",
+                             "services.connect_timeout=1"] + QUICK,
                             capture_output=True, text=True, cwd=ROOT, timeout=120)
     return out, result
 

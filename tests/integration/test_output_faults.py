@@ -83,7 +83,8 @@ def test_a_result_file_removed_under_the_run_is_one_line_and_resume_refuses_in_o
     (["serve", "solid", "--endpoint", "notaurl"], "is not an endpoint"),
     (["serve", "solid", "--endpoint", "tcp://127.0.0.1:70000"], "port '70000' is not 1 to 65535"),
     (["run", str(PLATE), "--out", "OUT", "--connect", "solid=notaurl"], "is not an endpoint"),
-    (["run", str(PLATE), "--out", "OUT", "--connect", "solid=tcp://127.0.0.1:1"], "connection refused"),
+    (["run", str(PLATE), "--out", "OUT", "--connect", "solid=tcp://127.0.0.1:1", "--set",
+      "services.connect_timeout=1"], "connection refused for 1 s"),
 ], ids=["resume a file", "resume nothing", "keys into /proc", "run into /proc", "serve at no url",
         "serve at no port", "connect to no url", "connect refused"])
 def test_misplaced_paths_and_endpoints_are_one_line_exit_2(tmp_path, args, named):

@@ -134,5 +134,15 @@ def test_a_remote_points_run_directory_comes_back(remote_study):
 def test_an_unreachable_scheduler_is_bad_input_with_exit_2(tmp_path):
     from sphfsi.coupler.launcher import free_loopback_port
     result = sphfsi("study", PLATE, "--vary", "numerics.dx=0.005", "--scheduler",
-                    f"tcp://127.0.0.1:{free_loopback_port()}", "--out", tmp_path / "s", timeout=120)
+                    f"tcp://127.0.0.1:{free_loopback_port()}", "--scheduler-timeout", "1", "--out", tmp_path / "s",
+                    timeout=120)
     assert result.returncode == 2 and "no Dask scheduler answers there" in result.stderr
+    assert "1s" in result.stderr or "1 s" in result.stderr, result.stderr   # the wait it was given
+
+
+@pytest.mark.parametrize("wait", ["0", "-1", "nan"])
+def test_a_scheduler_timeout_that_is_no_wait_is_bad_input(tmp_path, wait):
+    result = sphfsi("study", PLATE, "--vary", "numerics.dx=0.005", "--scheduler", "tcp://127.0.0.1:1",
+                    "--scheduler-timeout", wait, "--out", tmp_path / "s", timeout=120)
+    assert result.returncode == 2 and "--scheduler-timeout" in result.stderr and len(
+        result.stderr.strip().splitlines()) == 1, result.stderr

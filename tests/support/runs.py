@@ -1,6 +1,8 @@
 """The coarse runs that several test files look at, each made once per session (tests/conftest.py): what they
 ran and where their output is."""
+import fcntl
 import json
+import os
 import re
 import subprocess
 from dataclasses import dataclass
@@ -43,6 +45,29 @@ def still_a_service(pid: int) -> bool:
     except (FileNotFoundError, ProcessLookupError):
         return False
     return "_service" in cmdline and "State:\tZ" not in status
+
+
+def shared(tmp_path_factory, name: str, make) -> Run:
+    """The run `make(folder)` makes, made once per test session: with pytest-xdist once for all its workers (the
+    first worker to ask makes it under a lock, the others read what it recorded), so that each coarse run costs
+    its time once however the test files are spread over the workers."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent   # the session's folder, above each worker's own
+    folder = base / "shared_runs"
+    folder.mkdir(exist_ok=True)
+    record = folder / f"{name}.json"
+    with open(folder / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if record.exists():
+            saved = json.loads(record.read_text())
+            result = subprocess.CompletedProcess(saved["args"], saved["returncode"], saved["stdout"], saved["stderr"])
+            return Run(Path(saved["out"]), saved["validation"], result)
+        run = make(folder / name)
+        record.write_text(json.dumps({"out": str(run.out), "validation": run.validation,
+                                      "args": [str(a) for a in run.result.args], "returncode": run.result.returncode,
+                                      "stdout": run.result.stdout, "stderr": run.result.stderr}))
+        return run
 
 
 def plate_run(out: Path) -> Run:

@@ -135,20 +135,30 @@ def test_stress_work_is_the_same_to_the_bit_on_one_and_two_threads():
     # the work is a sum over the particles; a reduction across threads would round with the loop's split among
     # them (which TBB's work stealing varies), and the checkpoints of one run would differ between transports
     import numba
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs two numba threads")
+    before = numba.get_num_threads()   # an earlier run in this process may have left it at one
+    numba.set_num_threads(2)
+    try:
+        works = _stress_work_on(1, 2, 2, 2)
+    finally:
+        numba.set_num_threads(before)
+    assert works[0] != 0.0
+    assert works[1:] == [works[0]] * 3, works
+
+
+def _stress_work_on(*thread_counts):
     from sphfsi.core.threads import kernel_threads
     from sphfsi.solid_service.tlsph import deformation_and_stress
-    if numba.get_num_threads() < 2:
-        pytest.skip("needs two numba threads")
     s = block_solver(nx=80, ny=40, dx=0.0025)
     rng = np.random.default_rng(7)
     m = s.model
     x_new = s.p.X + 1e-4 * rng.standard_normal(s.p.X.shape) + 0.01 * np.sin(40 * s.p.X[:, :1]) * [0.0, 1.0]
     works = []
-    for threads in (1, 2, 2, 2):
+    for threads in thread_counts:
         F, sigma, P, C = s.F.copy(), s.sigma.copy(), s.P.copy(), s.C.copy()
         with kernel_threads(threads):
             bad, work = deformation_and_stress(x_new, s.p.vol, s.offsets, s.nbrs, s.G, m.lam, m.mu, F, sigma, P, C)
         assert bad == -1
         works.append(work)
-    assert works[0] != 0.0
-    assert works[1:] == [works[0]] * 3, works
+    return works
