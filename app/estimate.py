@@ -107,7 +107,7 @@ def _cpu_busy_seconds() -> float | None:
 class OthersLoad:
     """How many cores other processes kept busy while the steps were timed: the machine's busy CPU time less this
     process's own, over the wall time (the load average lags by a minute: just after another run it said 'busy'
-    on an idle machine)."""
+    on an idle machine). After the block: `cores`, and `seconds`, the block's wall time."""
 
     def __enter__(self):
         self.busy, self.own, self.wall = _cpu_busy_seconds(), sum(os.times()[:2]), time.perf_counter()
@@ -115,7 +115,7 @@ class OthersLoad:
 
     def __exit__(self, *exc):
         busy = _cpu_busy_seconds()
-        wall = time.perf_counter() - self.wall
+        wall = self.seconds = time.perf_counter() - self.wall
         if busy is None or self.busy is None or wall <= 0.0:
             self.cores = None
         else:

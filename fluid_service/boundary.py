@@ -1,7 +1,6 @@
-"""Boundary particles of the fluid: fixed walls and moving boundaries (the structure, METHOD section 5).
-
-A boundary set is a plain structure of arrays. Its particles complete the kernel support of the fluid next to
-them, carry PPE rows of their own, and receive a pressure and a pressure force every step.
+"""The kernels of the fluid's boundary particles: fixed walls and moving boundaries (the structure, METHOD section
+5). The sets themselves, one type per kind, are in boundary_sets.py; their particles complete the kernel support
+of the fluid next to them, carry PPE rows of their own, and receive a pressure and a pressure force every step.
 
 Wall pressure condition. Each boundary particle w has the row
 
@@ -29,70 +28,12 @@ Forces. The pressure force on boundary particle w is the reaction of the symmetr
     F_w = sum_f V_w V_f (P_w + P_f) grad_f W_fw,
 so that it is equal and opposite to the symmetric pressure force the fluid receives from it.
 """
-import copy
 import math
-from dataclasses import dataclass, field, fields
 
 import numba as nb
 import numpy as np
 
 from sphfsi.core.kernel import grad_w, w
-
-
-@dataclass
-class BoundarySet:
-    """name, positions x (n,2), velocities v (n,2), volumes vol (n,), unit normals into the fluid (n,2);
-    pressure p and force (n,2) are outputs of every fluid step. `moving` sets are driven from outside."""
-    name: str
-    x: np.ndarray
-    v: np.ndarray
-    vol: np.ndarray
-    normal: np.ndarray
-    moving: bool = False
-    # True: the wall normal of each particle is the direction to its fluid neighbours, found every step
-    # (thin walls and structures wetted on one side, whose far particles still see fluid through them)
-    fluid_side_normals: bool = False
-    a: np.ndarray = field(default=None)
-    # a structure's own mass per particle [kg/m] when the fluid's wall rows take its inertia in (robin_entries),
-    # else None
-    inertia: np.ndarray = field(default=None)
-    # True: the set's velocity v is the one it has at the end of the coming step (the implicit scheme gives the
-    # structure's end-of-window kinematics), not the one it starts the step with
-    velocity_at_step_end: bool = False
-    p: np.ndarray = field(default=None)
-    force: np.ndarray = field(default=None)
-    # the normal flux the last projection left at each particle (normal_flux), for the relaxed source
-    leftover: np.ndarray = field(default=None)
-    u_end: np.ndarray = field(default=None)
-
-    def __post_init__(self):
-        self.x = np.ascontiguousarray(self.x, dtype=np.float64)
-        n = len(self.x)
-        self.v = np.ascontiguousarray(self.v, dtype=np.float64)
-        self.vol = np.ascontiguousarray(self.vol, dtype=np.float64)
-        self.normal = np.ascontiguousarray(self.normal, dtype=np.float64)
-        if self.x.shape != (n, 2) or self.v.shape != (n, 2) or self.vol.shape != (n,) or self.normal.shape != (n, 2):
-            raise ValueError(f"boundary {self.name!r}: x, v, normal must be (n, 2) and vol (n,), got "
-                             f"{self.x.shape}, {self.v.shape}, {self.normal.shape}, {self.vol.shape}")
-        self.a = np.zeros((n, 2)) if self.a is None else np.ascontiguousarray(self.a, dtype=np.float64)
-        self.p = np.zeros(n) if self.p is None else np.asarray(self.p, dtype=np.float64)
-        self.force = np.zeros((n, 2)) if self.force is None else np.asarray(self.force, dtype=np.float64)
-        self.leftover = np.zeros(n) if self.leftover is None else np.asarray(self.leftover, dtype=np.float64)
-        self.u_end = np.zeros((n, 2)) if self.u_end is None else np.asarray(self.u_end, dtype=np.float64)
-
-    def __len__(self):
-        return len(self.x)
-
-    # the set's configuration; every other field is state (positions, velocities, pressures, forces, ...)
-    CONFIGURATION = ("name", "moving", "fluid_side_normals", "inertia", "velocity_at_step_end")
-
-    def get_state(self) -> dict:
-        """Copies of the fields that change as the fluid steps."""
-        return {f.name: copy.deepcopy(getattr(self, f.name)) for f in fields(self) if f.name not in self.CONFIGURATION}
-
-    def set_state(self, state: dict) -> None:
-        for name, value in state.items():
-            setattr(self, name, copy.deepcopy(value))
 
 
 def box_normals(pos, lo, hi):

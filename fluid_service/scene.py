@@ -11,7 +11,8 @@ from sphfsi.core.geometry import GeometryError, find_overlaps, inside_box, latti
 from sphfsi.core.interface import interface_reference
 from sphfsi.core.kernel import SUPPORT
 
-from .boundary import BoundarySet, block_normals, box_normals
+from .boundary import block_normals, box_normals
+from .boundary_sets import BoundarySet, MovingWall, Structure, Wall
 from .ppe import PressureSolver
 from .shifting import FreeSurfaceShifting, PerTime, PerTravel, StandardShifting
 from .solver import FluidModel, FluidSolver
@@ -49,15 +50,15 @@ def build_walls(case: Case, source: str) -> list[BoundarySet]:
         else:
             x = _lattice(wall.min, wall.max, dx, f"fluid.walls.{name}", source)
             normal = block_normals(x, wall.min, wall.max)
-        walls.append(BoundarySet(name, x, np.zeros_like(x), np.full(len(x), dx * dx), normal,
-                                 fluid_side_normals=wall.kind == "block"))
+        walls.append(Wall(name, x, np.zeros_like(x), np.full(len(x), dx * dx), normal,
+                          fluid_side_normals=wall.kind == "block"))
     for name, mw in fluid.moving_walls.items():
         if name in fluid.walls:
             raise CaseError(f"{source}: fluid.moving_walls.{name}: name already used by a wall")
         x = _lattice(mw.min, mw.max, dx, f"fluid.moving_walls.{name}", source)
         v = np.tile(np.asarray(mw.velocity, dtype=np.float64), (len(x), 1))
-        walls.append(BoundarySet(name, x, v, np.full(len(x), dx * dx), block_normals(x, mw.min, mw.max),
-                                 moving=True, fluid_side_normals=True))
+        walls.append(MovingWall(name, x, v, np.full(len(x), dx * dx), block_normals(x, mw.min, mw.max),
+                                fluid_side_normals=True))
     return walls
 
 
@@ -76,9 +77,9 @@ def build_structure(case: Case, source: str, fluid_x=None):
     # their volume); the implicit scheme gives the structure's velocity at the end of each window
     c = case.coupling_settings
     robin = c.interface == "robin"
-    return BoundarySet(STRUCTURE, X, np.zeros_like(X), vol, np.zeros_like(X), moving=True,
-                       fluid_side_normals=True, inertia=case.solid.material.density * vol if robin else None,
-                       velocity_at_step_end=c.scheme == "implicit")
+    return Structure(STRUCTURE, X, np.zeros_like(X), vol, np.zeros_like(X), fluid_side_normals=True,
+                     inertia=case.solid.material.density * vol if robin else None,
+                     velocity_at_step_end=c.scheme == "implicit")
 
 
 def _without_solid(wall: BoundarySet, case: Case) -> BoundarySet:
@@ -89,9 +90,7 @@ def _without_solid(wall: BoundarySet, case: Case) -> BoundarySet:
         inside |= inside_box(wall.x, b.min, b.max, 1e-9)
     if not inside.any():
         return wall
-    keep = ~inside
-    return BoundarySet(wall.name, wall.x[keep], wall.v[keep], wall.vol[keep], wall.normal[keep], moving=wall.moving,
-                       fluid_side_normals=wall.fluid_side_normals)
+    return wall.subset(~inside)
 
 
 def build_fluid_particles(case: Case, source: str, walls: list[BoundarySet]) -> np.ndarray:

@@ -25,8 +25,9 @@ from sphfsi.core.reductions import all_finite, any_outside, largest_norm
 
 from . import energy
 from . import operators as op
-from .boundary import (BoundarySet, fluid_side_normals, neumann_rhs, normal_flux, pressure_forces, robin_entries, shepard_average,
-                       shepard_weights, wetted)
+from .boundary import (fluid_side_normals, neumann_rhs, normal_flux, pressure_forces, shepard_average, shepard_weights,
+                       wetted)
+from .boundary_sets import BoundarySet
 from .free_surface import classify, ppe_weights, surface_normals
 from .ppe import PressureSolver, grouped_rows, laplacian_rows, stacked_csr, unanchored_rows
 from .shifting import taylor_correct
@@ -533,22 +534,7 @@ class FluidSolver:
             offsets, nbrs = lists
             if b.fluid_side_normals:
                 b.normal = fluid_side_normals(b.x, xs, om, offsets, nbrs)
-            u_end = b.v
-            if b.inertia is None:
-                values, own = -scale * om, np.full(len(b), scale)
-            else:
-                # the structure's end-of-step velocity without this step's change of its pressure force: its
-                # velocity now, carried on with its last acceleration less the part the last force gave it; or
-                # (implicit scheme) its given end-of-step velocity less what the force it answers (b.force, set
-                # by the participant) gave it, so that where this step's force equals that one the wall moves
-                # exactly as given and the pressure is the one of the given velocity (the same fixed point)
-                if b.velocity_at_step_end:
-                    u_end = b.v - dt * b.force / b.inertia[:, None]
-                else:
-                    u_end = b.v + dt * (b.a - b.force / b.inertia[:, None])
-                d, terms = robin_entries(b.x, b.vol, b.normal, b.inertia, xs, self.vol, om, offsets, nbrs, m.h,
-                                         m.density)
-                values, own = scale * (terms - om), scale * (1.0 + d)
+            values, own, u_end = b.pressure_rows(scale, dt, xs, self.vol, om, offsets, nbrs, m.h, m.density)
             parts.append(grouped_rows(offsets, nbrs, values, start, own))
             rhs = neumann_rhs(b.x, u_end, b.a, b.normal, xs, u_star, om, offsets, nbrs, gravity, 1.0 / dt)
             if keep > 0.0 and not b.moving:   # the normal flow the last projection left at a fixed wall, relaxed

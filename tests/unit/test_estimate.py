@@ -1,4 +1,5 @@
 """The wall-time estimate's step counts (sphfsi.app.estimate): what it extrapolates a timing to."""
+import os
 import subprocess
 import sys
 import time
@@ -53,19 +54,42 @@ def test_a_quiet_machine_gets_no_busy_remark():
     assert line.startswith("about 44 s on this machine (solid 4300 particles x ~81,000 steps") and "busy" not in line
 
 
-def test_other_processes_cpu_is_seen_and_this_ones_is_not():
-    # against what the machine's other processes use anyway (a test run beside this one, a busy CI host)
-    with OthersLoad() as baseline:
-        time.sleep(0.5)
-    with OthersLoad() as quiet:
-        sum(i * i for i in range(3_000_000))                         # this process busy: not counted
-    assert baseline.cores is not None and quiet.cores is not None and quiet.cores < baseline.cores + 0.5
+def _cpu_seconds(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")     # utime + stime
+
+
+def _machine_busy_seconds() -> float:
+    fields = [float(v) for v in open("/proc/stat").readline().split()[1:]]
+    return (sum(fields[:8]) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/stat"), reason="needs /proc/stat")
+def test_this_processs_cpu_is_not_counted():
+    # judged within one interval against the machine's own total, so that whatever else runs beside the test
+    # (another worker of the suite, a busy CI host) cancels out
+    machine = _machine_busy_seconds()
+    own = sum(os.times()[:2])
+    with OthersLoad() as measured:
+        sum(i * i for i in range(3_000_000))                          # this process busy
+    machine, own = _machine_busy_seconds() - machine, sum(os.times()[:2]) - own
+    assert own > 0.05 and measured.cores is not None
+    # what is left of the machine's busy time once the others' count is taken off is (about) this process's own
+    assert machine - measured.cores * measured.seconds >= 0.7 * own, (machine, own, measured.cores)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/stat"), reason="needs /proc/stat")
+def test_another_processs_cpu_is_counted():
+    # judged against what the competitor itself used, not against an idle baseline
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         time.sleep(0.3)
+        before = _cpu_seconds(hog.pid)
         with OthersLoad() as busy:
             time.sleep(1.0)
+        used = _cpu_seconds(hog.pid) - before
     finally:
         hog.kill()
         hog.wait()
-    assert busy.cores > min(baseline.cores + 0.6, 1.5)   # a whole core more, unless the others had them all
+    assert used > 0.2                                               # it did compete
+    assert busy.cores * busy.seconds >= 0.8 * used, (busy.cores, used)   # and is counted among the others'

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from sphfsi.core.geometry import lattice_block
-from sphfsi.fluid_service.boundary import BoundarySet, block_normals
+from sphfsi.fluid_service.boundary import block_normals
+from sphfsi.fluid_service.boundary_sets import MovingWall
 from sphfsi.fluid_service.ppe import PressureSolver
 from sphfsi.fluid_service.shifting import FreeSurfaceShifting
 from sphfsi.fluid_service.solver import FluidModel, FluidSolver
@@ -19,8 +20,8 @@ def _piston_run(pressure_gradient, steps=10):
     dx, U = 0.005, 0.1
     x = lattice_block((0.0, 0.0), (0.2, 0.1), dx)
     px = lattice_block((-3 * dx, 0.0), (0.0, 0.1), dx)
-    piston = BoundarySet("piston", px, np.tile([U, 0.0], (len(px), 1)), np.full(len(px), dx * dx),
-                         block_normals(px, (-3 * dx, 0.0), (0.0, 0.1)), moving=True)
+    piston = MovingWall("piston", px, np.tile([U, 0.0], (len(px), 1)), np.full(len(px), dx * dx),
+                        block_normals(px, (-3 * dx, 0.0), (0.0, 0.1)))
     model = FluidModel(1000.0, 1e-6, (0.0, 0.0), 1.2 * dx, pressure_gradient=pressure_gradient,
                        surface_pressure="half_spacing")
     s = FluidSolver(x, np.zeros_like(x), np.full(len(x), dx * dx), [piston], model, PressureSolver("amg"),
