@@ -13,6 +13,8 @@ ACCEL="--points 'coupling.acceleration.kind=\"constant\"' --points 'coupling.acc
 PARTS="--vary 'fluid.shifting=\"none\",\"standard\",\"free_surface\"' --vary fluid.kernel_correction=true,false"
 EXTREME="cases/elastic_gate.toml --set numerics.dx=0.0025 --set case.end_time=0.01"
 KINDS="'coupling.acceleration.kind=\"constant\",\"aitken\",\"iqn_ils\"'"
+# the accelerations were compared on the Dirichlet interface (the Robin interface is iterated plainly only)
+DIRICHLET="--set 'coupling.interface=\"dirichlet\"'"
 declare -A STUDY=(
   [plate_dx]="cases/oscillating_plate.toml --vary numerics.dx=0.005,0.0025,0.00125,0.000625"
   [plate_cfl]="cases/oscillating_plate.toml --set numerics.dx=0.0025 --vary solid.cfl=0.1,0.2,0.3,0.5,0.8"
@@ -32,18 +34,18 @@ declare -A STUDY=(
   [baffle_dx_fine]="$B --workers 1 --vary numerics.dx=0.001825"
   [baffle_solid_dx]="$B2 --vary solid.dx=0.002,0.001,0.0005"
   [baffle_tol]="$B2 --vary coupling.tolerance=1e-2,1e-3,1e-4,1e-5,1e-6"
-  [baffle_accel]="$B2 $ACCEL"
+  [baffle_accel]="$B2 $DIRICHLET $ACCEL"
   [baffle_gravity]="$B2 --vary solid.gravity=true,false"
   [gate_dx]="cases/elastic_gate.toml --set case.end_time=0.2 --vary numerics.dx=0.0025,0.00125"
   [gate_solid_dx]="$G --vary solid.dx=0.001,0.0005"
   [gate_tol]="$G --vary coupling.tolerance=1e-2,1e-3,1e-4,1e-5,1e-6"
-  [gate_accel]="$G $ACCEL"
+  [gate_accel]="$G $DIRICHLET $ACCEL"
   [gate_gravity]="$G --vary solid.gravity=true,false"
   [gate_material]="$G --vary solid.material.youngs_modulus=7.8e6,10e6,12e6 --vary solid.material.poisson_ratio=0.4,0.45,0.49"
   [gate_plane_stress]="$G --points 'solid.material.youngs_modulus=11.02e6;solid.material.poisson_ratio=0.2857' --points 'solid.material.youngs_modulus=7.16e6;solid.material.poisson_ratio=0.2857' --points 'solid.material.youngs_modulus=10.70e6;solid.material.poisson_ratio=0.3289'"
-  [extremes_E]="$EXTREME --vary solid.material.youngs_modulus=1.2e5,1.2e9,1.2e10 --vary $KINDS"
-  [extremes_rho]="$EXTREME --vary solid.material.density=100.0,500.0 --vary $KINDS"
-  [extremes_nu]="$EXTREME --vary solid.material.poisson_ratio=0.49,0.499 --vary $KINDS"
+  [extremes_E]="$EXTREME $DIRICHLET --vary solid.material.youngs_modulus=1.2e5,1.2e9,1.2e10 --vary $KINDS"
+  [extremes_rho]="$EXTREME $DIRICHLET --vary solid.material.density=100.0,500.0 --vary $KINDS"
+  [extremes_nu]="$EXTREME $DIRICHLET --vary solid.material.poisson_ratio=0.49,0.499 --vary $KINDS"
 )
 names=("$@")
 [ ${#names[@]} -eq 0 ] && names=($(printf '%s\n' "${!STUDY[@]}" | sort))
