@@ -328,8 +328,6 @@ def cmd_study(args) -> int:
         raise CaseError(f"--workers {args.workers}: must be at least 1")
     if args.workers is not None and args.scheduler is not None:
         raise CaseError("--workers and --scheduler exclude each other: an existing cluster has its own workers")
-    if not (math.isfinite(args.scheduler_timeout) and args.scheduler_timeout > 0):
-        raise CaseError(f"--scheduler-timeout {args.scheduler_timeout:g}: must be a positive number of seconds")
     from .study.sweep import run_study
     if args.out:
         usable_out_dir(Path(args.out), "--out")

@@ -20,6 +20,8 @@ import os
 import statistics
 import time
 
+from sphfsi.core.cpu_share import cores_busy_seconds
+
 # implicit coupling iterations per window, by the fluid's interface: the mean over the gate and the baffle at both
 # their resolutions with IQN-ILS and tolerance 1e-4 (3.17, 2.72, 2.42, 2.34; docs/tradeoff.md); with the Robin
 # interface, iterated plainly, the coarse gate, the coarse and the default baffle (1.20-1.43, 1.41, 1.33;
@@ -93,28 +95,17 @@ def time_solid(solid, dt: float) -> float:
     return statistics.median(chunks) / SOLID_CHUNK_STEPS
 
 
-def _cpu_busy_seconds() -> float | None:
-    """CPU seconds all processes have spent busy since boot (Linux /proc/stat), or None."""
-    try:
-        with open("/proc/stat") as f:
-            fields = [float(v) for v in f.readline().split()[1:]]
-    except (OSError, ValueError):
-        return None
-    idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)     # idle + iowait
-    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
-
-
 class OthersLoad:
     """How many cores other processes kept busy while the steps were timed: the machine's busy CPU time less this
     process's own, over the wall time (the load average lags by a minute: just after another run it said 'busy'
     on an idle machine). After the block: `cores`, and `seconds`, the block's wall time."""
 
     def __enter__(self):
-        self.busy, self.own, self.wall = _cpu_busy_seconds(), sum(os.times()[:2]), time.perf_counter()
+        self.busy, self.own, self.wall = cores_busy_seconds(None), sum(os.times()[:2]), time.perf_counter()
         return self
 
     def __exit__(self, *exc):
-        busy = _cpu_busy_seconds()
+        busy = cores_busy_seconds(None)
         wall = self.seconds = time.perf_counter() - self.wall
         if busy is None or self.busy is None or wall <= 0.0:
             self.cores = None

@@ -514,8 +514,8 @@ class FluidSolver:
         B = self.boundaries
         n = nf + sum(len(b) for b in B)
         indptr, indices, data, diag, at = laplacian_rows(
-            xs, alpha, [offsets for _, _, offsets, _, _ in S], [nbrs for _, _, _, nbrs, _ in S], [g for *_, g in S],
-            [x_b for x_b, *_ in S], [vol_b for _, vol_b, *_ in S], m.h,
+            xs, alpha, [s.offsets for s in S], [s.nbrs for s in S], [s.grad for s in S], [s.x for s in S],
+            [s.vol for s in S], m.h,
             correction=L if m.laplacian == "consistent" else None)
         empty = diag <= 0.0
         if empty.any():   # a particle without neighbours: the mean diagonal, its B = 0 makes its pressure 0

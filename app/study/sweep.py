@@ -9,6 +9,7 @@ the case travels inside each task, and each point's run directory travels back i
 study.csv is rewritten after every point, so a study stopped half-way keeps the rows it has.
 """
 import logging
+import math
 import os
 import shutil
 import sys
@@ -34,6 +35,8 @@ def run_study(case_path, varies=(), listed=(), overrides=(), out_dir=None, worke
     Returns the study's folder and the rows in point order. Bad input (the case, the options) raises CaseError before anything runs;
     a point that cannot run or stops is a row with its status."""
     stream = stream or sys.stderr
+    if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
+        raise CaseError(f"--scheduler-timeout {scheduler_timeout:g}: must be a positive number of seconds")
     case, raw = load_case(case_path, list(overrides))
     points = study_points(list(varies), list(listed))
     source = str(case_path)

@@ -7,6 +7,7 @@ import time
 import pytest
 
 from sphfsi.app.estimate import OthersLoad, describe, fluid_steps, solid_steps
+from sphfsi.core.cpu_share import cores_busy_seconds, process_cpu_seconds
 from sphfsi.core.case import load_case
 from support.paths import DAM, GATE, PLATE
 from support.schemes import EXPLICIT_ROBIN, IMPLICIT
@@ -54,25 +55,15 @@ def test_a_quiet_machine_gets_no_busy_remark():
     assert line.startswith("about 44 s on this machine (solid 4300 particles x ~81,000 steps") and "busy" not in line
 
 
-def _cpu_seconds(pid: int) -> float:
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")     # utime + stime
-
-
-def _machine_busy_seconds() -> float:
-    fields = [float(v) for v in open("/proc/stat").readline().split()[1:]]
-    return (sum(fields[:8]) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
-
-
 @pytest.mark.skipif(not os.path.exists("/proc/stat"), reason="needs /proc/stat")
 def test_this_processs_cpu_is_not_counted():
     # judged within one interval against the machine's own total, so that whatever else runs beside the test
     # (another worker of the suite, a busy CI host) cancels out
-    machine = _machine_busy_seconds()
+    machine = cores_busy_seconds(None)
     own = sum(os.times()[:2])
     with OthersLoad() as measured:
         sum(i * i for i in range(3_000_000))                          # this process busy
-    machine, own = _machine_busy_seconds() - machine, sum(os.times()[:2]) - own
+    machine, own = cores_busy_seconds(None) - machine, sum(os.times()[:2]) - own
     assert own > 0.05 and measured.cores is not None
     # what is left of the machine's busy time once the others' count is taken off is (about) this process's own
     assert machine - measured.cores * measured.seconds >= 0.7 * own, (machine, own, measured.cores)
@@ -84,10 +75,10 @@ def test_another_processs_cpu_is_counted():
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         time.sleep(0.3)
-        before = _cpu_seconds(hog.pid)
+        before = process_cpu_seconds(hog.pid)
         with OthersLoad() as busy:
             time.sleep(1.0)
-        used = _cpu_seconds(hog.pid) - before
+        used = process_cpu_seconds(hog.pid) - before
     finally:
         hog.kill()
         hog.wait()

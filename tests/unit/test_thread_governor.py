@@ -126,11 +126,6 @@ def _others_while_waiting(seconds=1.0, run_root=None):
     return watch.others()
 
 
-def _cpu_seconds(pid: int) -> float:
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")     # utime + stime
-
-
 @pytest.mark.skipif(not cpu_share.CpuShareWatch().available, reason="needs /proc/stat")
 def test_the_watch_sees_a_competing_process():
     # judged against what the competitor itself used, not against an idle baseline: with the cores already busy
@@ -138,9 +133,9 @@ def test_the_watch_sees_a_competing_process():
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         time.sleep(0.3)
-        before = _cpu_seconds(busy.pid)
+        before = cpu_share.process_cpu_seconds(busy.pid)
         loaded = _others_while_waiting()
-        used = _cpu_seconds(busy.pid) - before
+        used = cpu_share.process_cpu_seconds(busy.pid) - before
     finally:
         busy.kill()
         busy.wait()
